@@ -1,0 +1,141 @@
+"""Actors: one MLP per agent, as a torch module, as a flat parameter vector, and stacked for batched inference.
+
+An actor maps the 20 sensor values to the 3 actions: ``20 -> 64 -> 64 -> 64 -> 3``, ReLU, tanh output (SPEC 2).
+The evolutionary operators work on flat vectors, gradient learners on modules, and rollouts on a
+:class:`PolicyStack`, where ``P`` actors' weights are stacked so that one batched matrix product per layer runs
+all of them. The three views convert losslessly:
+
+    vec = actor_to_vector(actor)            # (D,)
+    stack = PolicyStack.from_vectors(vecs)  # rows in the order of vecs
+    stack.vectors()[i] == vecs[i]; stack.actor(i) behaves as actor i, bit for bit.
+
+The flat layout is ``torch.nn.utils.parameters_to_vector`` order: each layer's weight ``(out, in)``, row-major,
+then its bias.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from torch import nn
+
+from mining_env.config import ACT_DIM, OBS_DIM
+
+HIDDEN_SIZES: tuple[int, ...] = (64, 64, 64)
+
+
+def layer_sizes(hidden: Sequence[int] = HIDDEN_SIZES) -> tuple[int, ...]:
+    return (OBS_DIM, *hidden, ACT_DIM)
+
+
+def n_parameters(hidden: Sequence[int] = HIDDEN_SIZES) -> int:
+    """``D``, the length of an actor's flat vector."""
+    sizes = layer_sizes(hidden)
+    return sum(i * o + o for i, o in zip(sizes[:-1], sizes[1:]))
+
+
+class Actor(nn.Module):
+    """``obs (..., 20) -> action (..., 3)`` in ``[-1, 1]``."""
+
+    def __init__(self, hidden: Sequence[int] = HIDDEN_SIZES):
+        super().__init__()
+        sizes = layer_sizes(hidden)
+        layers: list[nn.Module] = []
+        for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+            layers.append(nn.Linear(n_in, n_out))
+            layers.append(nn.ReLU() if i < len(sizes) - 2 else nn.Tanh())
+        self.net = nn.Sequential(*layers)
+        self.hidden = tuple(hidden)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs)
+
+
+def actor_to_vector(actor: Actor) -> torch.Tensor:
+    """The actor's parameters as one detached ``(D,)`` vector (a copy)."""
+    return nn.utils.parameters_to_vector(actor.parameters()).detach().clone()
+
+
+def vector_to_actor(vector: torch.Tensor, hidden: Sequence[int] = HIDDEN_SIZES) -> Actor:
+    """A new actor whose parameters are ``vector``."""
+    vector = torch.as_tensor(vector)
+    if vector.shape != (n_parameters(hidden),):
+        raise ValueError(f"vector has shape {tuple(vector.shape)}; an actor with hidden sizes {tuple(hidden)} "
+                         f"has {n_parameters(hidden)} parameters")
+    actor = Actor(hidden).to(vector.dtype)
+    nn.utils.vector_to_parameters(vector.detach().clone(), actor.parameters())
+    return actor
+
+
+def random_vectors(n: int, generator: torch.Generator, hidden: Sequence[int] = HIDDEN_SIZES,
+                   dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """``(n, D)`` flat vectors of freshly initialised actors (PyTorch's default ``nn.Linear`` init), drawn
+    from ``generator`` so that a seed fixes them."""
+    sizes = layer_sizes(hidden)
+    parts = []
+    for n_in, n_out in zip(sizes[:-1], sizes[1:]):
+        bound = 1.0 / n_in ** 0.5  # kaiming_uniform(a=sqrt(5)) and the bias init both reduce to this bound
+        w = (torch.rand(n, n_out * n_in, generator=generator, dtype=dtype) * 2 - 1) * bound
+        b = (torch.rand(n, n_out, generator=generator, dtype=dtype) * 2 - 1) * bound
+        parts += [w, b]
+    return torch.cat(parts, dim=1)
+
+
+class PolicyStack:
+    """``P`` actors' weights stacked for batched inference.
+
+    ``weights[l]`` is ``(P, in_l, out_l)`` (transposed from ``nn.Linear`` so that ``x @ W`` is one ``bmm``),
+    ``biases[l]`` is ``(P, 1, out_l)``.
+    """
+
+    def __init__(self, weights: list[torch.Tensor], biases: list[torch.Tensor], hidden: Sequence[int]):
+        self.weights, self.biases, self.hidden = weights, biases, tuple(hidden)
+
+    @classmethod
+    def from_vectors(cls, vectors: torch.Tensor, hidden: Sequence[int] = HIDDEN_SIZES) -> "PolicyStack":
+        vectors = torch.as_tensor(vectors)
+        d = n_parameters(hidden)
+        if vectors.ndim != 2 or vectors.shape[1] != d:
+            raise ValueError(f"vectors has shape {tuple(vectors.shape)}; expected (P, {d}) for hidden sizes "
+                             f"{tuple(hidden)}")
+        p, sizes, offset = vectors.shape[0], layer_sizes(hidden), 0
+        weights, biases = [], []
+        for n_in, n_out in zip(sizes[:-1], sizes[1:]):
+            w = vectors[:, offset:offset + n_in * n_out].reshape(p, n_out, n_in)
+            offset += n_in * n_out
+            b = vectors[:, offset:offset + n_out].reshape(p, 1, n_out)
+            offset += n_out
+            weights.append(w.transpose(1, 2).contiguous())
+            biases.append(b.contiguous())
+        return cls(weights, biases, hidden)
+
+    @classmethod
+    def from_actors(cls, actors: Sequence[Actor]) -> "PolicyStack":
+        hidden = actors[0].hidden
+        return cls.from_vectors(torch.stack([actor_to_vector(a) for a in actors]), hidden)
+
+    def __len__(self) -> int:
+        return self.weights[0].shape[0]
+
+    def vectors(self) -> torch.Tensor:
+        """``(P, D)`` flat vectors, the inverse of :meth:`from_vectors`."""
+        p = len(self)
+        parts = []
+        for w, b in zip(self.weights, self.biases):
+            parts += [w.transpose(1, 2).reshape(p, -1), b.reshape(p, -1)]
+        return torch.cat(parts, dim=1)
+
+    def actor(self, i: int) -> Actor:
+        """Row ``i`` as a module."""
+        return vector_to_actor(self.vectors()[i], self.hidden)
+
+    @torch.no_grad()
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        """``obs (P, N, 20) -> actions (P, N, 3)``: row ``p`` of the stack acts on ``obs[p]``."""
+        x = obs
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = torch.baddbmm(b, x, w)
+            x = torch.relu(x) if i < last else torch.tanh(x)
+        return x
