@@ -7,7 +7,8 @@ all of them. The three views convert losslessly:
 
     vec = actor_to_vector(actor)            # (D,)
     stack = PolicyStack.from_vectors(vecs)  # rows in the order of vecs
-    stack.vectors()[i] == vecs[i]; stack.actor(i) behaves as actor i, bit for bit.
+    stack.vectors()[i] == vecs[i] exactly; stack(obs)[i] equals actor i's output to float rounding
+    (a batched product sums in another order than nn.Linear).
 
 The flat layout is ``torch.nn.utils.parameters_to_vector`` order: each layer's weight ``(out, in)``, row-major,
 then its bias.
