@@ -1,0 +1,95 @@
+"""The metrics of the leaderboard (SPEC section 5, paper section 4.2.3).
+
+All objective-space metrics take *normalised* team fitnesses (``mining_env.config.normalise_fitness``), which
+are maximised and lie in ``[0, 1]^2``. Non-dominated filtering and hypervolume come from moocore.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import moocore
+
+HV_REFERENCE = (0.0, 0.0)
+"""Reference point of the hypervolume of normalised Phi [A]."""
+
+
+def _points(points: np.ndarray) -> np.ndarray:
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim != 2 or (len(points) and points.shape[1] != 2):
+        raise ValueError(f"points has shape {points.shape}; expected (n, 2) normalised team fitnesses")
+    if not np.all(np.isfinite(points)):
+        raise ValueError("points must be finite")
+    return points
+
+
+def pareto_front(points: np.ndarray) -> np.ndarray:
+    """The non-dominated points (maximisation), duplicates removed, sorted by the first objective."""
+    points = _points(points)
+    if len(points) == 0:
+        return points.reshape(0, 2)
+    front = np.unique(moocore.filter_dominated(points, maximise=True), axis=0)
+    return front[np.argsort(front[:, 0], kind="stable")]
+
+
+def hypervolume(points: np.ndarray, reference: tuple[float, float] = HV_REFERENCE) -> float:
+    """Area dominated by ``points`` and dominating ``reference`` (maximisation). Points that do not strictly
+    dominate the reference contribute nothing; an empty set has hypervolume 0."""
+    points = _points(points)
+    ref = np.asarray(reference, dtype=np.float64)
+    points = points[np.all(points > ref, axis=1)]
+    if len(points) == 0:
+        return 0.0
+    return float(moocore.hypervolume(points, ref=ref, maximise=True))
+
+
+def cardinality(points: np.ndarray) -> int:
+    """Number of distinct non-dominated points."""
+    return len(pareto_front(points))
+
+
+def expected_utility(points: np.ndarray, n_weights: int = 101) -> float:
+    """Mean, over ``n_weights`` evenly spaced weights ``(w, 1 - w)``, of the best linear utility on the set
+    (the expected utility metric of Zintgraf et al. 2015). An empty set scores 0."""
+    points = _points(points)
+    if n_weights < 2:
+        raise ValueError(f"n_weights={n_weights!r} is invalid: expected an integer >= 2")
+    if len(points) == 0:
+        return 0.0
+    w = np.linspace(0.0, 1.0, n_weights)
+    weights = np.stack([w, 1.0 - w], axis=1)
+    return float((weights @ points.T).max(axis=1).mean())
+
+
+def expected_action_variance(actions: np.ndarray) -> float:
+    """Behavioural diversity of a set of policies (McKee et al. 2022, SPEC 5 [A]).
+
+    ``actions`` is ``(P, N, A)``: the actions of ``P`` compared policies on the same ``N`` sampled states. The
+    variance across policies of each action dimension, summed over dimensions, averaged over states.
+    """
+    actions = np.asarray(actions, dtype=np.float64)
+    if actions.ndim != 3 or actions.shape[0] < 2:
+        raise ValueError(f"actions has shape {actions.shape}; expected (P >= 2 policies, N states, A dims)")
+    return float(actions.var(axis=0).sum(axis=-1).mean())
+
+
+def bootstrap_ci(values: np.ndarray, confidence: float = 0.95, n_resamples: int = 10_000,
+                 seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over seeds (axis 0) and its percentile-bootstrap confidence interval, element-wise.
+
+    ``values`` is ``(n_seeds, ...)``, e.g. a learning curve per seed. Returns ``(mean, low, high)``. With one
+    seed the interval is the value itself.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if values.ndim < 1 or len(values) < 1:
+        raise ValueError(f"values has shape {values.shape}; expected (n_seeds >= 1, ...)")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence={confidence!r} is invalid: expected a number in (0, 1)")
+    mean = values.mean(axis=0)
+    if len(values) == 1:
+        return mean, mean.copy(), mean.copy()
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(values), size=(n_resamples, len(values)))
+    means = values[idx].mean(axis=1)
+    tail = (1.0 - confidence) / 2.0
+    low, high = np.quantile(means, [tail, 1.0 - tail], axis=0)
+    return mean, low, high
