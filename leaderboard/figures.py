@@ -1,0 +1,85 @@
+"""Figures, written as PNG next to the data they are drawn from.
+
+``plot_run(run_dir)`` draws one run (its ``metrics.csv`` and ``pareto_front.csv``): the best team's refined
+fraction against frames, and the final Pareto front of normalised team fitness. ``plot_seeds`` draws the mean
+and 95 % bootstrap interval of several runs' curves, as the paper's figures 3 and 4 do.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")  # figures are files; no display is needed or wanted
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from leaderboard.metrics import bootstrap_ci  # noqa: E402
+from moiim.storage import write_bytes_atomic  # noqa: E402
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    import io
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    write_bytes_atomic(path, buffer.getvalue())
+    return path
+
+
+def _front_axes(ax: plt.Axes, front: pd.DataFrame, label: str | None = None, **style) -> None:
+    front = front.sort_values("phi0_norm")
+    ax.step(front["phi0_norm"], front["phi1_norm"], where="post", **style)
+    ax.scatter(front["phi0_norm"], front["phi1_norm"], s=18, label=label, **style)
+    ax.set_xlabel(r"iron objective $\phi_0$ (normalised)")
+    ax.set_ylabel(r"calcite objective $\phi_1$ (normalised)")
+    ax.set_xlim(0, 1.02)
+    ax.set_ylim(0, 1.02)
+
+
+def plot_run(run_dir: str | os.PathLike, title: str | None = None) -> Path:
+    """Write ``run_dir/training.png`` from ``metrics.csv`` (and ``pareto_front.csv`` where it exists)."""
+    run_dir = Path(run_dir)
+    metrics = pd.read_csv(run_dir / "metrics.csv")
+    fig, (curve, front_ax) = plt.subplots(1, 2, figsize=(10, 4))
+    curve.plot(metrics["frames"], 100 * metrics["best_refined_fraction"], color="C0")
+    curve.set_xlabel("frames (environment steps)")
+    curve.set_ylabel("ores refined by the best team (%)")
+    curve.set_ylim(0, 100)
+    curve.grid(alpha=0.3)
+    front_path = run_dir / "pareto_front.csv"
+    if front_path.exists():
+        _front_axes(front_ax, pd.read_csv(front_path), color="C1")
+    front_ax.set_title(f"Pareto front (hypervolume {metrics['hypervolume'].iloc[-1]:.3f})")
+    front_ax.grid(alpha=0.3)
+    fig.suptitle(title or run_dir.name)
+    return _save(fig, run_dir / "training.png")
+
+
+def plot_seeds(run_dirs: Sequence[str | os.PathLike], out: str | os.PathLike, label: str = "MOI-IM",
+               n_points: int = 100) -> Path:
+    """Mean and 95 % bootstrap interval of the refined-fraction curves of ``run_dirs``, on a common grid of
+    frames (each run's curve is the running best, held constant between its generations)."""
+    curves = [pd.read_csv(Path(d) / "metrics.csv") for d in run_dirs]
+    end = min(c["frames"].iloc[-1] for c in curves)
+    grid = np.linspace(0, end, n_points)
+    values = []
+    for c in curves:
+        best = np.maximum.accumulate(c["best_refined_fraction"].to_numpy())
+        idx = np.searchsorted(c["frames"].to_numpy(), grid, side="right") - 1
+        values.append(np.where(idx >= 0, best[np.clip(idx, 0, None)], 0.0))
+    mean, low, high = bootstrap_ci(np.array(values))
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ax.plot(grid, 100 * mean, label=f"{label} ({len(curves)} seeds)")
+    ax.fill_between(grid, 100 * low, 100 * high, alpha=0.25)
+    ax.set_xlabel("frames (environment steps)")
+    ax.set_ylabel("ores refined by the best team (%)")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return _save(fig, Path(out))

@@ -1,0 +1,196 @@
+"""The one configuration of a MOI-IM run, and its presets.
+
+Every field has a docstring; values the paper gives (section 4.2) are marked with their source, the others are
+this package's choices [A]. ``TrainConfig`` is validated at construction and round-trips through a dict (the
+run directory's ``config.json``).
+
+How the paper's ``N = 1000`` is read. The paper runs the mainland and the islands "in parallel" for ``N``
+generations and ``N`` gradient steps (alg. 2, lines 9 to 11) between two migrations. Read literally, one such
+iteration of ``N = 1000`` mainland generations alone costs ``1000 * M * T`` frames, which is already more than the
+1.5 M frames in which the paper's figure 3 passes 70 % refined: no island policy would reach the mainland in
+time. This package runs the two in lock step, the sequential form of "in parallel": every mainland generation
+is followed by ``es_steps_per_generation`` ES steps and ``ddpg_steps_per_generation`` DDPG updates on each
+island, and every ``migration_period`` generations the islands hand their policies to the archives, ``mu`` is
+updated and the population migrates. ``N`` then counts the generations of a run (``paper-c3``: 1.5 M frames).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+SAMPLING_STRATEGIES = ("uniform", "uniform_pf", "biased", "chebyshev")
+ES_UPDATES = ("raw", "ranked")
+
+
+def _fail(name: str, value: Any, allowed: str) -> None:
+    raise ValueError(f"TrainConfig.{name}={value!r} is invalid: {allowed}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a MOI-IM run depends on. Two runs with equal configs produce equal files."""
+
+    # -- run -----------------------------------------------------------------------------------------------
+    env_preset: str = "c3"
+    """Cooperative-mining preset (``mining_env.config.PRESETS``): ``"c3"`` or ``"c4"``."""
+    env_overrides: tuple[tuple[str, Any], ...] = ()
+    """``MiningConfig`` fields to override, as ``(name, value)`` pairs, e.g. ``(("presence_only", True),)``."""
+    seed: int = 0
+    """Seeds the layout draw (``layout_seed``), every policy initialisation and every random choice of the run."""
+    total_frames: int = 1_500_000
+    """Stop after this many environment steps (frames), counted everywhere: mainland and ES rollouts."""
+    device: str = "cpu"
+    """Torch device of the engine and the learners."""
+    checkpoint_every: int = 10
+    """Write a checkpoint every this many generations (and at the end)."""
+
+    # -- mainland (alg. 3) -----------------------------------------------------------------------------------
+    population_size: int = 20
+    """``M``, teams on the mainland. [A] (not given in the paper)"""
+    n_elites: int = 5
+    """``e``, elite teams kept each generation and at migration. [A]"""
+    mutation_prob: float = 0.3
+    """``m_p``: probability that a policy of a new team is mutated (paper 4.2.2)."""
+    mutation_fraction: float = 0.15
+    """``m_f``: fraction of a mutated policy's weights perturbed (paper 4.2.2)."""
+    mutation_std_scale: float = 0.1
+    """Std of the Gaussian noise on a perturbed weight, relative to ``|w|`` (as MERL). [A]"""
+
+    # -- islands (alg. 4) ------------------------------------------------------------------------------------
+    migration_period: int = 10
+    """Mainland generations between two migrations (alg. 2's outer iteration). [A] (see the module docstring)"""
+    sampling: str = "biased"
+    """``chi``, how an island draws the policy its ES starts from (section 3.2.2): ``"uniform"`` (eq. 1),
+    ``"uniform_pf"`` (eq. 2), ``"biased"`` (eqs. 3, 4), ``"chebyshev"`` (eq. 5)."""
+    target_tradeoff: tuple[float, float] = (0.5, 0.5)
+    """``Z`` for Chebyshev sampling, in normalised objectives. [A]"""
+    buffer_capacity: int = 2000
+    """Trajectories per class kept in the cyclic replay buffer ``R_i``. [A]"""
+    ae_latent_dim: int = 2
+    """Dimension of the inferred behaviour space. [A]"""
+    ae_train_steps: int = 200
+    """Autoencoder gradient steps at each retrain (once per migration period). [A]"""
+    es_steps_per_generation: int = 1
+    """NS-ES steps each island takes per mainland generation (``N`` over a run). [A]"""
+    es_population: int = 8
+    """``Z``, perturbations per ES step (each costs one team episode). [A]"""
+    es_sigma: float = 0.02
+    """``sigma``, ES perturbation scale. [A]"""
+    es_learning_rate: float = 0.01
+    """``lambda`` of alg. 1, ES step size. [A]"""
+    es_update: str = "raw"
+    """``"raw"``: the paper's alg. 1 update; ``"ranked"``: mirrored sampling and centred ranks (NS-ES paper)."""
+    novelty_k: int = 10
+    """``k`` nearest neighbours in the novelty archive (paper section 2)."""
+    ddpg_steps_per_generation: int = 10
+    """DDPG gradient steps each island takes per mainland generation. [A]"""
+    ddpg_batch_size: int = 256
+    """Transitions per DDPG minibatch. [A]"""
+    ddpg_gamma: float = 0.95
+    """DDPG discount. [A]"""
+    ddpg_actor_lr: float = 1e-4
+    """DDPG actor learning rate. [A]"""
+    ddpg_critic_lr: float = 1e-3
+    """DDPG critic learning rate. [A]"""
+    ddpg_tau: float = 0.005
+    """DDPG target-network Polyak rate. [A]"""
+
+    # -- team composition (alg. 2, line 12) ------------------------------------------------------------------
+    mu_learning_rate: float = 1e-5
+    """``alpha`` (paper 4.2.2)."""
+    mu_entropy: float = 0.01
+    """``nu``, entropy regularisation of ``mu`` (paper 4.2.2)."""
+
+    def __post_init__(self) -> None:
+        from mining_env.config import PRESETS, MiningConfig
+
+        if self.env_preset not in PRESETS:
+            _fail("env_preset", self.env_preset, f"expected one of {sorted(PRESETS)}")
+        overrides = tuple((str(k), v) for k, v in dict(self.env_overrides).items())
+        object.__setattr__(self, "env_overrides", overrides)
+        fields = {f.name for f in dataclasses.fields(MiningConfig)}
+        for name, _ in overrides:
+            if name not in fields:
+                _fail("env_overrides", name, f"expected MiningConfig fields: {sorted(fields)}")
+        self.env_config()  # validates the overridden values, naming the field
+
+        positive_ints = ("total_frames", "checkpoint_every", "population_size", "migration_period",
+                         "buffer_capacity", "ae_latent_dim", "es_population", "novelty_k", "ddpg_batch_size")
+        non_negative_ints = ("seed", "n_elites", "ae_train_steps", "es_steps_per_generation",
+                             "ddpg_steps_per_generation")
+        for name in positive_ints + non_negative_ints:
+            value = getattr(self, name)
+            low = 1 if name in positive_ints else 0
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                _fail(name, value, f"expected an integer >= {low}")
+        if self.n_elites >= self.population_size:
+            _fail("n_elites", self.n_elites, f"expected fewer than population_size={self.population_size}")
+        for name in ("mutation_prob", "mutation_fraction"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                _fail(name, getattr(self, name), "expected a probability in [0, 1]")
+        if not 0.0 < self.ddpg_gamma < 1.0:
+            _fail("ddpg_gamma", self.ddpg_gamma, "expected a number in (0, 1)")
+        if not 0.0 < self.ddpg_tau <= 1.0:
+            _fail("ddpg_tau", self.ddpg_tau, "expected a number in (0, 1]")
+        for name in ("mutation_std_scale", "es_sigma", "es_learning_rate", "ddpg_actor_lr", "ddpg_critic_lr",
+                     "mu_learning_rate", "mu_entropy"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 \
+                    or (value == 0 and name in ("es_sigma",)):
+                _fail(name, value, "expected a finite number >= 0" + (" (> 0)" if name == "es_sigma" else ""))
+        if self.sampling not in SAMPLING_STRATEGIES:
+            _fail("sampling", self.sampling, f"expected one of {SAMPLING_STRATEGIES}")
+        if self.es_update not in ES_UPDATES:
+            _fail("es_update", self.es_update, f"expected one of {ES_UPDATES}")
+        try:
+            target = tuple(float(z) for z in self.target_tradeoff)
+        except (TypeError, ValueError):
+            target = ()
+        if len(target) != 2 or not all(0.0 <= z <= 1.0 for z in target):
+            _fail("target_tradeoff", self.target_tradeoff, "expected two normalised objectives in [0, 1]")
+        object.__setattr__(self, "target_tradeoff", target)
+        if not str(self.device):
+            _fail("device", self.device, "expected a torch device string such as 'cpu' or 'cuda'")
+
+    def env_config(self):
+        """The ``MiningConfig`` of the run: the preset, the overrides, and ``layout_seed = seed``."""
+        from mining_env.config import make_config
+
+        return make_config(self.env_preset, layout_seed=self.seed, **dict(self.env_overrides))
+
+    def replace(self, **changes: Any) -> "TrainConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        values = dataclasses.asdict(self)
+        values["env_overrides"] = dict(self.env_overrides)
+        return values
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> "TrainConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(values) - names
+        if unknown:
+            raise ValueError(f"TrainConfig has no field(s) {sorted(unknown)}; allowed: {sorted(names)}")
+        values = dict(values)
+        if "env_overrides" in values:
+            values["env_overrides"] = tuple(dict(values["env_overrides"]).items())
+        return cls(**values)
+
+
+PRESETS: dict[str, TrainConfig] = {
+    "paper-c3": TrainConfig(env_preset="c3", total_frames=1_500_000),
+    "paper-c4": TrainConfig(env_preset="c4", total_frames=1_500_000),
+    "demo": TrainConfig(env_preset="c3", total_frames=60_000, population_size=12, n_elites=3,
+                        migration_period=5, es_population=4, ae_train_steps=50, checkpoint_every=5),
+}
+"""``paper-c3`` / ``paper-c4``: the paper's section 4.2 values where it gives them; ``demo``: a few minutes."""
+
+
+def make_train_config(preset: str, **overrides: Any) -> TrainConfig:
+    if preset not in PRESETS:
+        raise ValueError(f"preset={preset!r} is unknown; allowed: {sorted(PRESETS)}")
+    return PRESETS[preset].replace(**overrides)

@@ -1,0 +1,42 @@
+import pytest
+
+from moiim.config import PRESETS, TrainConfig, make_train_config
+
+
+def test_presets_hold_the_papers_values():
+    for name in ("paper-c3", "paper-c4"):
+        cfg = PRESETS[name]
+        assert (cfg.mutation_prob, cfg.mutation_fraction) == (0.3, 0.15)
+        assert (cfg.mu_learning_rate, cfg.mu_entropy, cfg.novelty_k) == (1e-5, 0.01, 10)
+        assert cfg.total_frames == 1_500_000
+    assert PRESETS["paper-c3"].env_config().coupling == 3 and PRESETS["paper-c4"].env_config().coupling == 4
+    assert PRESETS["paper-c4"].env_config().n_agents == 18
+
+
+def test_round_trip_through_a_dict():
+    cfg = make_train_config("paper-c3", seed=4, env_overrides=(("presence_only", True),))
+    again = TrainConfig.from_dict(cfg.to_dict())
+    assert again == cfg and again.env_config().presence_only and again.env_config().layout_seed == 4
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("population_size", 0, "population_size=0"),
+    ("n_elites", 20, "n_elites=20"),
+    ("mutation_prob", 1.5, "mutation_prob=1.5"),
+    ("sampling", "greedy", "sampling='greedy'"),
+    ("es_update", "adam", "es_update='adam'"),
+    ("target_tradeoff", (0.5,), "target_tradeoff"),
+    ("env_preset", "c5", "env_preset='c5'"),
+    ("ddpg_gamma", 1.0, "ddpg_gamma=1.0"),
+    ("es_sigma", 0.0, "es_sigma=0.0"),
+])
+def test_bad_values_name_the_field(field, value, words):
+    with pytest.raises(ValueError, match=words.replace("(", r"\(").replace(")", r"\)")):
+        TrainConfig(**{field: value})
+
+
+def test_bad_env_override_names_the_env_field():
+    with pytest.raises(ValueError, match="coupling"):
+        TrainConfig(env_overrides=(("coupling", 0),))
+    with pytest.raises(ValueError, match="env_overrides='speed'"):
+        TrainConfig(env_overrides=(("speed", 2),))
