@@ -1,13 +1,35 @@
 """Cooperative mining: a multi-objective benchmark for coordination between asymmetric agents.
 
-* :class:`CooperativeMiningEnv` / :func:`parallel_env` -- the PettingZoo ``ParallelEnv`` (pymunk reference).
-* ``gym.make("mining_env/CooperativeMiningC3-v0")`` (and ``C4``) -- the Gymnasium centralised team view,
-  registered on import, also reachable as ``"mining_env:mining_env/CooperativeMiningC3-v0"`` with no import.
+* :class:`CooperativeMiningEnv` / :func:`parallel_env` -- the PettingZoo ``ParallelEnv`` (pymunk reference),
+  also ``pettingzoo.make("parallel", "mining_env/CooperativeMiningC3-v0")`` where PettingZoo has a registry.
+* ``gym.make("mining_env/CooperativeMiningC3-v0")`` (and ``C4``) -- the Gymnasium centralised team view
+  (:class:`CooperativeMiningTeamEnv`), registered on import, also reachable as
+  ``"mining_env:mining_env/CooperativeMiningC3-v0"`` with no import; :class:`LinearReward` scalarises it.
 * :mod:`mining_env.config` -- configs, presets, layouts and the team objectives.
 """
 
+import gymnasium as gym
+import pettingzoo
+
 from mining_env.config import PRESETS, Layout, MiningConfig, make_config, sample_layout
 from mining_env.cooperative_mining import CooperativeMiningEnv, parallel_env
+from mining_env.team_env import CooperativeMiningTeamEnv, LinearReward
 
-__all__ = ["CooperativeMiningEnv", "parallel_env", "MiningConfig", "Layout", "PRESETS", "make_config",
-           "sample_layout"]
+ENV_IDS = {preset: f"mining_env/CooperativeMining{preset.upper()}-v0" for preset in PRESETS}
+"""Registered id per preset, the same in Gymnasium's and PettingZoo's registries."""
+
+
+def register_envs() -> None:
+    """Register every preset with Gymnasium (team view) and, if it has a registry, PettingZoo (parallel)."""
+    for preset, env_id in ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point="mining_env.team_env:CooperativeMiningTeamEnv", kwargs={"preset": preset})
+        if hasattr(pettingzoo, "parallel_registry") and env_id not in pettingzoo.parallel_registry:
+            pettingzoo.register("parallel", env_id, entry_point="mining_env.cooperative_mining:parallel_env",
+                                kwargs={"preset": preset})
+
+
+register_envs()
+
+__all__ = ["CooperativeMiningEnv", "CooperativeMiningTeamEnv", "LinearReward", "parallel_env", "register_envs",
+           "ENV_IDS", "MiningConfig", "Layout", "PRESETS", "make_config", "sample_layout"]

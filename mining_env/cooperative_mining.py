@@ -12,7 +12,7 @@
 | Action shape       | `(3,)`: `(dx, dy, work)`                                                       |
 | Action values      | `Box(-1, 1, (3,), float32)`                                                    |
 | Observation shape  | `(20,)`                                                                        |
-| Observation values | `Box(min(0, empty_quadrant_value), inf, (20,), float32)`                       |
+| Observation values | `Box(min(0, empty), high, (20,), float32)`, ``high``: counts and values over ``distance_floor`` |
 | Reward shape       | `(2,)`: `(phi_0 iron, phi_1 calcite)`, the same vector for every agent         |
 | Reward values      | `reward_space(agent)`: `Box(low, high, (2,), float64)`, bounds below            |
 
@@ -259,8 +259,7 @@ class CooperativeMiningEnv(ParallelEnv, EzPickle):
         self.agents: list[str] = []
         self._slot = {name: i for i, name in enumerate(self.possible_agents)}
 
-        low = min(0.0, config.empty_quadrant_value)
-        obs_space = spaces.Box(low, np.inf, (OBS_DIM,), np.float32)
+        obs_space = spaces.Box(*self._observation_bounds(), dtype=np.float32)
         act_space = spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
         bound = self._fitness_bound()
         reward_low = np.zeros(N_OBJECTIVES) if config.reward_mode == "sparse" else np.array([0.0, -bound[1]])
@@ -274,15 +273,36 @@ class CooperativeMiningEnv(ParallelEnv, EzPickle):
         self._state: dict[str, Any] | None = None
         self._renderer = None
 
-    def _fitness_bound(self) -> np.ndarray:
-        """The best ``Phi`` of any layout this env can play: the fixed layout's, or the ceiling of a random one."""
-        if not self.config.randomize_layout:
-            return fitness_bounds(self.layout, self.config)
+    def _ore_ceiling(self) -> tuple[np.ndarray, float]:
+        """Per ore type (iron, calcite), the largest total value and single value any played layout can hold:
+        the fixed layout's, or the ceiling of a random one."""
+        c, lay = self.config, self.layout
+        if c.randomize_layout:
+            high = c.ore_value_range[1]
+            return np.array([c.n_iron * high, c.n_calcite * high]), high
+        totals = np.array([lay.ore_values[lay.ore_types == o].sum() for o in range(N_OBJECTIVES)])
+        return totals, float(lay.ore_values.max())
+
+    def _observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Float32 ``(low, high)``. Each sensor is a sum of ``1 / d`` or ``v_k / d`` with ``d >= distance_floor``: bounded by the counts
+        and value totals over ``distance_floor``."""
         c = self.config
+        ore_totals, _ = self._ore_ceiling()
+        high = np.concatenate([np.repeat(np.asarray(c.composition, float), 4), np.repeat(ore_totals, 4)])
+        high = np.maximum(high / c.distance_floor, c.empty_quadrant_value)
+        low = np.full(OBS_DIM, min(0.0, c.empty_quadrant_value))
+        # Rounding to float32 is monotone, so a float32 observation stays within the rounded bounds.
+        return low.astype(np.float32), high.astype(np.float32)
+
+    def _fitness_bound(self) -> np.ndarray:
+        """The best ``Phi`` of any layout this env plays (the reward space's upper bound)."""
+        c = self.config
+        if not c.randomize_layout:
+            return fitness_bounds(self.layout, c)
+        totals, high = self._ore_ceiling()
         n = np.arange(c.n_calcite + 1)
-        best_value = c.ore_value_range[1]
-        scale = n * best_value if c.phi1_value_weighted else n
-        return np.array([c.n_iron * best_value, float(np.max(scale * np.exp(-n / c.psi)))])
+        scale = n * high if c.phi1_value_weighted else n
+        return np.array([totals[0], float(np.max(scale * np.exp(-n / c.psi)))])
 
     # -- spaces ------------------------------------------------------------------------------------------------
     def _check_agent(self, agent: str) -> None:
