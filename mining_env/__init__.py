@@ -17,13 +17,17 @@ from mining_env.team_env import CooperativeMiningTeamEnv, LinearReward
 
 ENV_IDS = {preset: f"mining_env/CooperativeMining{preset.upper()}-v0" for preset in PRESETS}
 """Registered id per preset, the same in Gymnasium's and PettingZoo's registries."""
+TEAM_ENTRY_POINT = "mining_env.team_env:CooperativeMiningTeamEnv"
 
 
 def register_envs() -> None:
-    """Register every preset with Gymnasium (team view) and, if it has a registry, PettingZoo (parallel)."""
+    """Register every preset with Gymnasium (team view) and, if it has a registry, PettingZoo (parallel).
+
+    Gymnasium's passive checker is off: its one finding would be the vector reward, which is the design (the
+    tests run the full ``check_env``)."""
     for preset, env_id in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(env_id, entry_point="mining_env.team_env:CooperativeMiningTeamEnv", kwargs={"preset": preset})
+            gym.register(env_id, entry_point=TEAM_ENTRY_POINT, kwargs={"preset": preset}, disable_env_checker=True)
         if hasattr(pettingzoo, "parallel_registry") and env_id not in pettingzoo.parallel_registry:
             pettingzoo.register("parallel", env_id, entry_point="mining_env.cooperative_mining:parallel_env",
                                 kwargs={"preset": preset})

@@ -122,6 +122,7 @@ utilities, class credits, team fitness, t), the reference for parity tests.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -485,5 +486,9 @@ class CooperativeMiningEnv(ParallelEnv, EzPickle):
 def parallel_env(preset: str = "c3", layout: Layout | None = None, render_mode: str | None = None,
                  **config_overrides: Any) -> CooperativeMiningEnv:
     """A :class:`CooperativeMiningEnv` of a preset (``"c3"`` or ``"c4"``) with some config fields overridden."""
+    fields = [f.name for f in dataclasses.fields(MiningConfig)]
+    unknown = sorted(set(config_overrides) - set(fields))
+    if unknown:
+        raise ValueError(f"unknown MiningConfig field(s) {unknown}; allowed: {fields}")
     return CooperativeMiningEnv(make_config(preset, **config_overrides), layout=layout, render_mode=render_mode)
 
