@@ -1,0 +1,182 @@
+"""The mainland: one NSGA-II generation over teams that the caller has already evaluated (alg. 3, lines 4-12).
+
+The caller evaluates the population (alg. 3, line 3: one episode per team gives ``Phi``, shape ``(M, 2)``, both
+objectives **maximised**) and hands it here with the teams. :func:`next_generation` then
+
+1. sorts the teams into Pareto fronts and computes the crowding distance within each front (line 4-5), with
+   pymoo's non-dominated sorting and NSGA-II crowding distance applied to ``-Phi`` (pymoo minimises);
+2. keeps the ``e`` best teams as elites, by front, then by crowding distance, larger first (line 6);
+3. makes each of the ``M - e`` new teams (lines 7-11) from an elite ``t_x ~ U(E)`` and a non-elite ``t_y`` chosen
+   by crowded binary tournament among ``T - E`` (Miller & Goldberg 1995, Deb et al. 2002):
+   * the new team has ``t_y``'s slots and classes (the operators act on "the policies from the remainder of the
+     teams", section 3.1);
+   * crossover, slot by slot: the policy in slot ``s`` of ``t_y`` is crossed (one-point, on the flat vectors)
+     with a policy of the same class drawn uniformly from ``t_x``'s slots of that class. If ``t_x`` has no policy
+     of that class, or the drawn one is the same policy, the slot's policy is kept as it is [A];
+   * mutation: each policy of the new team, with probability ``m_p``, perturbs ``round(m_f * D)`` distinct
+     weights ``w`` by ``N(0, (std_scale * |w|)^2)`` (paper 4.2.2; SPEC 3 [A], as MERL);
+4. returns the next population: the elites (best first), then the new teams (line 12).
+
+Every policy that a new team holds and that did not exist before is registered with its parents; a slot that
+was neither crossed nor mutated keeps the parent's id. Random draws use a ``numpy.random.Generator``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from pymoo.operators.survival.rank_and_crowding.metrics import get_crowding_function
+from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
+
+from moiim.registry import PolicyRegistry
+from moiim.teams import Teams
+
+_CROWDING = get_crowding_function("cd")  # NSGA-II crowding distance, pymoo's implementation
+
+
+def check_fitness(phi: np.ndarray, n_teams: int | None = None) -> np.ndarray:
+    """``phi`` as a finite float64 ``(M, 2)`` array (raises ``ValueError`` otherwise)."""
+    phi = np.asarray(phi, dtype=np.float64)
+    if phi.ndim != 2 or phi.shape[1] != 2 or (n_teams is not None and phi.shape[0] != n_teams):
+        expected = f"({'M' if n_teams is None else n_teams}, 2)"
+        raise ValueError(f"phi has shape {phi.shape}; expected {expected}, one (phi_0, phi_1) row per team")
+    if not np.all(np.isfinite(phi)):
+        raise ValueError("phi holds NaN or infinite values")
+    return phi
+
+
+def rank_and_crowding(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pareto rank (0 = non-dominated) and crowding distance of each team, ``Phi`` maximised (alg. 3, l. 4-5).
+
+    The crowding distance is computed within each front, as pymoo's NSGA-II does: infinite at a front's
+    extremes, otherwise the sum over objectives of the normalised gap between the two neighbours, divided by
+    the number of objectives.
+    """
+    f = -check_fitness(phi)  # pymoo minimises
+    rank = np.empty(len(f), dtype=np.int64)
+    crowding = np.empty(len(f), dtype=np.float64)
+    for r, front in enumerate(NonDominatedSorting().do(f)):
+        rank[front] = r
+        crowding[front] = _CROWDING.do(f[front])
+    return rank, crowding
+
+
+def select_elites(rank: np.ndarray, crowding: np.ndarray, n_elites: int) -> np.ndarray:
+    """Indices of the ``n_elites`` best teams, best first: lower rank first, then larger crowding distance;
+    exact ties go to the lower index (alg. 3, line 6)."""
+    if not 0 <= n_elites <= len(rank):
+        raise ValueError(f"n_elites={n_elites!r} is invalid: expected 0..{len(rank)}")
+    return np.lexsort((-crowding, rank))[:n_elites]
+
+
+def crowded_tournament(rank: np.ndarray, crowding: np.ndarray, candidates: np.ndarray,
+                       rng: np.random.Generator) -> int:
+    """Binary tournament (Miller & Goldberg) with NSGA-II's crowded comparison: two distinct candidates drawn
+    uniformly; the lower rank wins, then the larger crowding distance; a full tie goes to either at random."""
+    candidates = np.asarray(candidates, dtype=np.int64)
+    if len(candidates) == 0:
+        raise ValueError("crowded_tournament needs at least one candidate")
+    if len(candidates) == 1:
+        return int(candidates[0])
+    a, b = rng.choice(candidates, size=2, replace=False)  # random order, so the tie rule "a wins" is fair
+    if (rank[b], -crowding[b]) < (rank[a], -crowding[a]):
+        return int(b)
+    return int(a)
+
+
+def one_point_crossover(a: torch.Tensor, b: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:
+    """One child of a one-point crossover on two flat vectors: a cut ``p`` uniform in ``1..D-1``; the head
+    ``[:p]`` comes from ``a`` or ``b`` with probability 1/2 each, the tail from the other."""
+    if a.shape != b.shape or a.ndim != 1 or a.shape[0] < 2:
+        raise ValueError(f"crossover needs two vectors of the same length >= 2, got {tuple(a.shape)} "
+                         f"and {tuple(b.shape)}")
+    cut = int(rng.integers(1, a.shape[0]))
+    head, tail = (a, b) if rng.random() < 0.5 else (b, a)
+    return torch.cat([head[:cut], tail[cut:]])
+
+
+def mutate(vector: torch.Tensor, rng: np.random.Generator, fraction: float = 0.15,
+           std_scale: float = 0.1) -> torch.Tensor:
+    """A copy of ``vector`` where ``round(fraction * D)`` distinct weights ``w`` get ``+ N(0, (std_scale * |w|)^2)``
+    (paper 4.2.2: ``m_f = 0.15``; SPEC 3 [A]: std ``0.1 |w|``, as MERL). A weight at exactly 0 stays 0."""
+    out = vector.clone()
+    picked = rng.choice(out.shape[0], size=int(round(fraction * out.shape[0])), replace=False)
+    w = out[picked].double()
+    noise = torch.from_numpy(rng.standard_normal(len(picked)))
+    out[picked] = (w + std_scale * w.abs() * noise).to(out.dtype)
+    return out
+
+
+@dataclass(frozen=True)
+class Generation:
+    """The outcome of one mainland generation."""
+
+    teams: Teams
+    """The next population: ``teams[:e]`` are the elites (best first), then the ``M - e`` new teams."""
+    elites: np.ndarray
+    """Indices of the elites in the evaluated population, best first."""
+    rank: np.ndarray
+    """``(M,)`` Pareto rank of each evaluated team (0: on the Pareto front)."""
+    crowding: np.ndarray
+    """``(M,)`` crowding distance of each evaluated team within its front."""
+
+
+def next_generation(teams: Teams, phi: np.ndarray, registry: PolicyRegistry, rng: np.random.Generator,
+                    generation: int, n_elites: int, mutation_prob: float = 0.3, mutation_fraction: float = 0.15,
+                    mutation_std_scale: float = 0.1) -> Generation:
+    """One NSGA-II generation over evaluated teams (alg. 3, lines 4-12); new policies are registered in
+    ``registry`` as born in ``generation``. See the module docstring for every rule."""
+    phi = check_fitness(phi, len(teams))
+    if isinstance(n_elites, bool) or not isinstance(n_elites, (int, np.integer)) or not 1 <= n_elites <= len(teams):
+        raise ValueError(f"n_elites={n_elites!r} is invalid: expected an integer in 1..{len(teams)} (population)")
+    for name, value in (("mutation_prob", mutation_prob), ("mutation_fraction", mutation_fraction)):
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"{name}={value!r} is invalid: expected a probability in [0, 1]")
+    if not (np.isfinite(mutation_std_scale) and mutation_std_scale >= 0):
+        raise ValueError(f"mutation_std_scale={mutation_std_scale!r} is invalid: expected a finite number >= 0")
+
+    rank, crowding = rank_and_crowding(phi)
+    elites = select_elites(rank, crowding, n_elites)
+    others = np.setdiff1d(np.arange(len(teams)), elites)
+    playing = np.unique(teams.ids)
+    vectors = dict(zip(playing.tolist(), registry.vectors(playing)))
+    children_ids, children_classes = [], []
+    for _ in range(len(teams) - n_elites):
+        x = int(elites[rng.integers(n_elites)])
+        y = crowded_tournament(rank, crowding, others, rng)
+        children_ids.append(_make_child(teams, x, y, vectors, registry, rng, generation, mutation_prob,
+                                        mutation_fraction, mutation_std_scale))
+        children_classes.append(teams.classes[y])
+    new_teams = Teams(np.array(children_ids, dtype=np.int64).reshape(-1, teams.team_size),
+                      np.array(children_classes, dtype=np.int64).reshape(-1, teams.team_size))
+    return Generation(Teams.concatenate([teams[elites], new_teams]), elites, rank, crowding)
+
+
+def _make_child(teams: Teams, x: int, y: int, vectors: dict[int, torch.Tensor], registry: PolicyRegistry,
+                rng: np.random.Generator, generation: int, mutation_prob: float, mutation_fraction: float,
+                std_scale: float) -> list[int]:
+    """The ids of the new team made from elite ``x`` and non-elite ``y`` (crossover, then mutation);
+    ``vectors`` maps the id of every policy of the population to its weights."""
+    child = []
+    for own, cls in zip(teams.ids[y], teams.classes[y]):
+        own = int(own)
+        partners = teams.ids[x][teams.classes[x] == cls]
+        partner = int(partners[rng.integers(len(partners))]) if len(partners) else own
+        crossed = partner != own
+        vector = vectors[own]
+        if crossed:
+            vector = one_point_crossover(vector, vectors[partner], rng)
+        mutated = rng.random() < mutation_prob
+        if mutated:
+            vector = mutate(vector, rng, mutation_fraction, std_scale)
+        if crossed:
+            origin, parents = ("crossover+mutation" if mutated else "crossover"), (own, partner)
+        elif mutated:
+            origin, parents = "mutation", (own,)
+        else:
+            child.append(own)
+            continue
+        child.append(int(registry.add(vector, int(cls), origin, generation, [parents])[0]))
+    return child

@@ -1,0 +1,256 @@
+"""moiim.mainland: NSGA-II over evaluated teams (alg. 3). Sorting and crowding against pymoo and moocore on
+random fronts, the maximisation sign, elite choice, tournament preference order, the crossover and mutation
+operators, and whole generations (registration, alignment of slots, determinism)."""
+
+import moocore
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from pymoo.core.population import Population
+from pymoo.core.problem import Problem
+from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
+from scipy.stats import chisquare
+
+from moiim.mainland import (crowded_tournament, mutate, next_generation, one_point_crossover, rank_and_crowding,
+                            select_elites)
+from moiim.registry import PolicyRegistry
+from moiim.teams import Teams
+
+P_MIN = 1e-4  # seeded draws: a fixed outcome; a correct operator passes far above this, a wrong one far below
+fronts = arrays(np.float64, st.tuples(st.integers(1, 30), st.just(2)),
+                elements=st.integers(0, 6).map(float))  # small integers: many ties and duplicates
+
+
+def test_known_front_is_sorted_for_maximisation():
+    phi = np.array([[1, 1], [2, 2], [0, 3], [3, 0], [1, 0]], dtype=float)
+    rank, crowding = rank_and_crowding(phi)
+    assert rank.tolist() == [1, 0, 0, 0, 2]  # (2,2), (0,3), (3,0) dominate; (1,0) is below (1,1)
+    # front 0 sorted on phi_0 is (0,3), (2,2), (3,0): the middle point's gaps are 3/3 and 3/3, over 2 objectives
+    assert crowding[[2, 3]].tolist() == [np.inf, np.inf] and crowding[1] == pytest.approx(1.0)
+    assert select_elites(rank, crowding, 4).tolist() == [2, 3, 1, 0]
+
+
+@settings(max_examples=60, deadline=None)
+@given(fronts)
+def test_ranks_agree_with_moocore(phi):
+    rank, _ = rank_and_crowding(phi)
+    assert rank.tolist() == moocore.pareto_rank(phi, maximise=True).tolist()
+
+
+def _reference_crowding(points):
+    """Deb et al. 2002, eq. in section III-B, divided by the number of objectives (pymoo's normalisation)."""
+    n, m = points.shape
+    if n <= 2:
+        return np.full(n, np.inf)
+    d = np.zeros(n)
+    for j in range(m):
+        order = np.argsort(points[:, j], kind="mergesort")
+        span = points[order[-1], j] - points[order[0], j]
+        d[order[0]] = d[order[-1]] = np.inf
+        for a, i, b in zip(order[:-2], order[1:-1], order[2:]):
+            d[i] += (points[b, j] - points[a, j]) / span if span > 0 else 0.0
+    return d / m
+
+
+def test_crowding_agrees_with_the_textbook_definition_on_random_fronts():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        phi = rng.uniform(0, 10, size=(rng.integers(3, 40), 2))
+        rank, crowding = rank_and_crowding(phi)
+        for r in np.unique(rank):
+            front = np.flatnonzero(rank == r)
+            np.testing.assert_allclose(crowding[front], _reference_crowding(phi[front]), rtol=1e-12)
+
+
+def test_elites_agree_with_pymoo_rank_and_crowding_survival_on_minus_phi():
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        m = int(rng.integers(4, 40))
+        phi = rng.uniform(0, 10, size=(m, 2))
+        e = int(rng.integers(1, m))
+        rank, crowding = rank_and_crowding(phi)
+        ours = select_elites(rank, crowding, e)
+        pop = Population.new("F", -phi, "index", np.arange(m))
+        survivors = RankAndCrowding().do(Problem(n_var=1, n_obj=2), pop, n_survive=e,
+                                         random_state=np.random.default_rng(0))
+        theirs = survivors.get("index").astype(int)
+        # pymoo breaks exact ties at random: compare the (rank, crowding) profiles, and the sets when untied
+        ours_key = sorted(zip(rank[ours], crowding[ours]))
+        theirs_key = sorted(zip(survivors.get("rank").astype(int), survivors.get("crowding")))
+        assert ours_key == theirs_key
+        order = np.lexsort((-crowding, rank))
+        if e == m or (rank[order[e - 1]], crowding[order[e - 1]]) != (rank[order[e]], crowding[order[e]]):
+            assert set(ours.tolist()) == set(theirs.tolist())
+
+
+def test_tournament_preference_order():
+    """Five candidates strictly ordered by (rank, -crowding): in a tournament of two distinct uniform draws the
+    i-th best (0-based) of n wins with probability 2 (n - 1 - i) / (n (n - 1))."""
+    rank = np.array([1, 0, 2, 0, 1, 9])
+    crowding = np.array([0.5, 0.1, 3.0, np.inf, 2.0, 0.0])
+    candidates = np.array([0, 1, 2, 3, 4])  # best to worst: 3 (0, inf), 1 (0, .1), 4 (1, 2), 0 (1, .5), 2
+    rng = np.random.default_rng(0)
+    wins = np.bincount([crowded_tournament(rank, crowding, candidates, rng) for _ in range(20000)], minlength=6)
+    assert wins[5] == 0  # never a non-candidate
+    n, best_first = 5, [3, 1, 4, 0, 2]
+    expected = np.array([2 * (n - 1 - i) / (n * (n - 1)) for i in range(n)]) * 20000
+    assert wins[best_first[-1]] == 0  # the worst never wins
+    assert chisquare(wins[best_first[:-1]], expected[:-1]).pvalue > P_MIN
+    # a full tie is a fair coin
+    tie = np.bincount([crowded_tournament(np.zeros(2, int), np.ones(2), np.arange(2), rng) for _ in range(4000)])
+    assert chisquare(tie).pvalue > P_MIN
+
+
+def test_one_point_crossover_takes_a_head_from_one_parent_and_the_tail_from_the_other():
+    a, b = torch.zeros(5), torch.ones(5)
+    rng = np.random.default_rng(0)
+    outcomes = []
+    for _ in range(8000):
+        child = one_point_crossover(a, b, rng)
+        cut = int(np.flatnonzero(child != child[0])[0])  # both parents always contribute
+        assert torch.equal(child[:cut], torch.full((cut,), child[0].item()))
+        assert torch.equal(child[cut:], torch.full((5 - cut,), 1 - child[0].item()))
+        outcomes.append(2 * (cut - 1) + int(child[0].item()))
+    # cut uniform on 1..4, head from either parent: 8 equally likely children
+    assert chisquare(np.bincount(outcomes, minlength=8)).pvalue > P_MIN
+    with pytest.raises(ValueError, match="same length"):
+        one_point_crossover(torch.zeros(4), torch.zeros(5), rng)
+
+
+def test_mutation_perturbs_the_fraction_with_noise_proportional_to_each_weight():
+    rng = np.random.default_rng(0)
+    w = torch.from_numpy(rng.uniform(0.5, 2.0, size=2000) * rng.choice([-1, 1], size=2000))
+    ratios = []
+    for _ in range(50):
+        out = mutate(w, rng, fraction=0.15, std_scale=0.1)
+        changed = out != w
+        assert int(changed.sum()) == 300  # round(0.15 * 2000) distinct weights
+        ratios.append(((out - w)[changed] / w[changed].abs()).numpy())
+    ratios = np.concatenate(ratios)  # (w' - w) / |w| ~ N(0, 0.1^2): 15000 draws
+    assert abs(ratios.mean()) < 0.005 and abs(ratios.std() - 0.1) < 0.005
+    zero = torch.zeros(10)
+    assert torch.equal(mutate(zero, rng, fraction=1.0), zero)  # MERL's rule: zero weights never move
+    assert w.dtype == mutate(w, rng).dtype
+
+
+# -- whole generations ----------------------------------------------------------------------------------------
+D = 6
+
+
+def _population(seed=0, n_policies=12):
+    """A registry of ``n_policies`` per class and 6 teams of 6 slots with mixed compositions."""
+    reg = PolicyRegistry(D)
+    gen = torch.Generator().manual_seed(seed)
+    for c in range(3):
+        reg.add(torch.randn(n_policies, D, generator=gen), c, "init", 0)
+    rng = np.random.default_rng(seed)
+    classes = np.sort(rng.integers(0, 3, size=(6, 6)), axis=1)
+    ids = classes * n_policies + rng.integers(0, n_policies, size=(6, 6))
+    return reg, Teams(ids, classes)
+
+
+def test_generation_keeps_elites_and_registers_every_new_policy_with_its_parents():
+    reg, teams = _population()
+    phi = np.array([[5, 0], [0, 5], [1, 1], [2, 2], [0, 0], [3, 3]], dtype=float)  # front: 0, 1, 5 > 3 > 2 > 4
+    before = len(reg)
+    out = next_generation(teams, phi, reg, np.random.default_rng(0), generation=7, n_elites=2)
+    assert out.rank.tolist() == [0, 0, 2, 1, 3, 0]
+    assert out.elites.tolist() == [0, 1]  # front 0 crowding: both extremes inf, (3,3) finite
+    assert np.array_equal(out.teams.ids[:2], teams.ids[[0, 1]])
+    assert np.array_equal(out.teams.classes[:2], teams.classes[[0, 1]])
+    assert len(out.teams) == 6 and out.teams.team_size == 6
+    non_elite_layouts = {tuple(r) for r in teams.classes[2:]}
+    elite_ids = set(teams.ids[:2].ravel().tolist())
+    for child_ids, child_classes in zip(out.teams.ids[2:], out.teams.classes[2:]):
+        assert tuple(child_classes) in non_elite_layouts  # the new team has a non-elite team's slots
+        for pid, cls in zip(child_ids, child_classes):
+            assert reg.classes([pid])[0] == cls
+            if pid >= before:
+                assert reg.generation(pid) == 7
+                parents = reg.parents(pid)
+                assert all(reg.classes([p])[0] == cls for p in parents)
+                if reg.origin(pid).startswith("crossover"):
+                    assert parents[1] in elite_ids and parents[0] != parents[1]
+
+
+def test_slots_of_a_class_the_elite_lacks_keep_their_policy():
+    reg = PolicyRegistry(D)
+    reg.add(torch.randn(6, D, generator=torch.Generator().manual_seed(0)), [0, 0, 0, 1, 1, 2], "init", 0)
+    teams = Teams([[0, 1, 2], [1, 3, 5], [2, 4, 5]], [[0, 0, 0], [0, 1, 2], [0, 1, 2]])
+    phi = np.array([[9, 9], [0, 0], [0, 0]], dtype=float)  # team 0 (rovers only) is the one elite
+    out = next_generation(teams, phi, reg, np.random.default_rng(0), 1, n_elites=1, mutation_prob=0.0)
+    assert (out.teams.ids[1:, 0] >= 6).any()  # this seed crosses at least one rover
+    for child in out.teams.ids[1:]:
+        assert child[1] in (3, 4) and child[2] == 5  # excavator and refiner: no partner, kept as they are
+        rover = int(child[0])
+        if rover < 6:  # the elite partner drawn was the slot's own policy: nothing to cross
+            assert rover in (1, 2)
+            continue
+        assert reg.origin(rover) == "crossover" and reg.parents(rover)[1] in (0, 1, 2)
+        v, (own, partner) = reg.vectors([rover])[0], reg.vectors(list(reg.parents(rover)))
+        assert bool(((v == own) | (v == partner)).all())  # every weight from one of the two parents
+
+
+def test_mutation_probability_and_origins():
+    reg, teams = _population(seed=3, n_policies=40)
+    rng = np.random.default_rng(5)
+    phi = rng.uniform(size=(6, 2))
+    before = len(reg)
+    origins = []
+    for _ in range(40):
+        out = next_generation(teams, phi, reg, rng, 1, n_elites=1, mutation_prob=0.3)
+        origins += [reg.origin(p) if p >= before else "kept" for p in out.teams.ids[1:].ravel()]
+    origins = np.array(origins)
+    crossed = np.isin(origins, ["crossover", "crossover+mutation"])
+    mutated = np.isin(origins, ["mutation", "crossover+mutation"])
+    assert len(origins) == 40 * 5 * 6
+    n, k = len(origins), int(mutated.sum())
+    assert abs(k / n - 0.3) < 4 * np.sqrt(0.3 * 0.7 / n)  # binomial, 4 sigma, seeded
+    assert crossed.any() and (origins == "kept").any()
+
+
+def test_same_seed_same_generation():
+    outs = []
+    for _ in range(2):
+        reg, teams = _population(seed=4)
+        rng = np.random.default_rng(11)
+        for g in range(3):
+            teams = next_generation(teams, rng.uniform(size=(6, 2)), reg, rng, g + 1, n_elites=2).teams
+        outs.append((teams.ids.copy(), reg.vectors(np.arange(len(reg)))))
+    assert np.array_equal(outs[0][0], outs[1][0]) and torch.equal(outs[0][1], outs[1][1])
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 6))
+def test_generation_invariants(seed, n_elites):
+    reg, teams = _population(seed=seed % 50)
+    rng = np.random.default_rng(seed)
+    phi = rng.integers(0, 4, size=(6, 2)).astype(float)
+    out = next_generation(teams, phi, reg, rng, 1, n_elites=n_elites)
+    assert len(out.teams) == len(teams) and out.teams.team_size == teams.team_size
+    assert np.array_equal(out.teams.ids[:n_elites], teams.ids[out.elites])
+    keys = list(zip(out.rank[out.elites], -out.crowding[out.elites]))
+    assert keys == sorted(keys)  # elites best first
+    worst_elite = keys[-1]
+    others = np.setdiff1d(np.arange(6), out.elites)
+    assert all((out.rank[i], -out.crowding[i]) >= worst_elite for i in others)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(phi=np.zeros((5, 2))), "phi"),
+    (dict(phi=np.zeros((6, 3))), "phi"),
+    (dict(phi=np.full((6, 2), np.nan)), "NaN"),
+    (dict(n_elites=0), "n_elites"),
+    (dict(n_elites=7), "n_elites"),
+    (dict(mutation_prob=1.5), "mutation_prob"),
+    (dict(mutation_fraction=-0.1), "mutation_fraction"),
+])
+def test_bad_generation_arguments_raise(kwargs, match):
+    reg, teams = _population()
+    args = dict(teams=teams, phi=np.zeros((6, 2)), registry=reg, rng=np.random.default_rng(0), generation=1,
+                n_elites=2) | kwargs
+    with pytest.raises(ValueError, match=match):
+        next_generation(**args)

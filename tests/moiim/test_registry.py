@@ -1,0 +1,117 @@
+"""moiim.registry: ids, exact weight storage, lineage rules and export, release and checkpoints."""
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from moiim.registry import PolicyRegistry
+from moiim.storage import load_checkpoint, save_checkpoint
+
+D = 7
+
+
+def _vectors(n, seed=0):
+    return torch.randn(n, D, generator=torch.Generator().manual_seed(seed))
+
+
+def _small_tree():
+    """0, 1 init rovers; 2 = crossover(0, 1); 3 = mutation(2); 4 = es(3); 5 ddpg refiner without parent."""
+    reg = PolicyRegistry(D, capacity=2)
+    v = _vectors(6)
+    reg.add(v[:2], 0, "init", 0)
+    reg.add(v[2], 0, "crossover", 1, [(0, 1)])
+    reg.add(v[3], 0, "mutation", 2, [(2,)])
+    reg.add(v[4], 0, "es", 2, [(3,)])
+    reg.add(v[5], 2, "ddpg", 3)
+    return reg, v
+
+
+def test_ids_are_consecutive_and_weights_round_trip_exactly_past_the_initial_capacity():
+    reg, v = _small_tree()
+    assert len(reg) == 6
+    assert torch.equal(reg.vectors([5, 0, 3]), v[[5, 0, 3]])
+    assert reg.classes([0, 5]).tolist() == [0, 2]
+    assert reg.add(_vectors(3, seed=1), [1, 2, 1], "init", 4).tolist() == [6, 7, 8]
+    assert torch.equal(reg.vectors(np.arange(6)), v)
+
+
+def test_vectors_are_copies():
+    reg, v = _small_tree()
+    reg.vectors([0])[0].fill_(99.0)
+    assert torch.equal(reg.vectors([0])[0], v[0])
+
+
+def test_records_and_lineage_known_answer(tmp_path):
+    reg, _ = _small_tree()
+    assert reg.origin(2) == "crossover" and reg.parents(2) == (0, 1) and reg.generation(2) == 1
+    assert reg.edges().tolist() == [[0, 2], [1, 2], [2, 3], [3, 4]]
+    path = tmp_path / "lineage.csv"
+    reg.write_lineage(path)
+    table = pd.read_csv(path, keep_default_na=False)
+    assert table["id"].tolist() == list(range(6))
+    assert table["origin"].tolist() == ["init", "init", "crossover", "mutation", "es", "ddpg"]
+    assert table["class_name"].tolist() == ["rover"] * 5 + ["refiner"]
+    assert table["generation"].tolist() == [0, 0, 1, 2, 2, 3]
+    assert [str(p) for p in table["parents"]] == ["", "", "0;1", "2", "3", ""]
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(origin="copy"), "origin"),
+    (dict(origin="crossover", parents=[(0,)]), "parents"),
+    (dict(origin="mutation", parents=[(9,)]), "registered"),
+    (dict(origin="init", parents=[(0,)]), "parents"),
+    (dict(origin="es"), "parents"),
+    (dict(classes=3), "classes"),
+    (dict(generation=-1), "generation"),
+])
+def test_bad_registrations_raise_naming_the_problem(kwargs, match):
+    reg, _ = _small_tree()
+    args = dict(vectors=_vectors(1), classes=0, origin="init", generation=0, parents=None) | kwargs
+    with pytest.raises(ValueError, match=match):
+        reg.add(**args)
+    assert len(reg) == 6  # nothing half-registered
+
+
+def test_bad_vectors_raise():
+    reg = PolicyRegistry(D)
+    with pytest.raises(ValueError, match="shape"):
+        reg.add(torch.zeros(2, D + 1), 0, "init", 0)
+    with pytest.raises(ValueError, match="NaN"):
+        reg.add(torch.full((D,), float("nan")), 0, "init", 0)
+    with pytest.raises(ValueError, match="not registered"):
+        reg.vectors([0])
+    with pytest.raises(ValueError, match="dim"):
+        PolicyRegistry(0)
+
+
+def test_release_frees_the_row_for_reuse_and_keeps_the_lineage():
+    reg, v = _small_tree()
+    rows_before = reg.state_dict()["storage"].shape[0]
+    reg.release([1])
+    assert reg.has_weights([0, 1, 2]).tolist() == [True, False, True]
+    with pytest.raises(ValueError, match="released"):
+        reg.vectors([1])
+    with pytest.raises(ValueError, match="already released"):
+        reg.release([1])
+    new = _vectors(1, seed=5)
+    (pid,) = reg.add(new, 0, "mutation", 4, [(1,)])  # a released policy can still be named as a parent
+    assert reg.state_dict()["storage"].shape[0] == rows_before  # the freed row was reused
+    assert torch.equal(reg.vectors([pid, 0, 2]), torch.cat([new, v[[0, 2]]]))
+    assert reg.lineage()["parents"].tolist()[pid] == "1"
+
+
+def test_state_dict_round_trips_through_a_weights_only_checkpoint(tmp_path):
+    reg, _ = _small_tree()
+    reg.release([4])
+    save_checkpoint(tmp_path / "reg.pt", {"registry": reg.state_dict()})
+    back = PolicyRegistry.from_state_dict(load_checkpoint(tmp_path / "reg.pt")["registry"])
+    assert back.lineage().equals(reg.lineage())
+    assert torch.equal(back.vectors([0, 1, 2, 3, 5]), reg.vectors([0, 1, 2, 3, 5]))
+    assert not back.has_weights([4])[0]
+    # the two registries continue identically
+    a = reg.add(_vectors(3, seed=2), 1, "init", 5)
+    b = back.add(_vectors(3, seed=2), 1, "init", 5)
+    assert a.tolist() == b.tolist()
+    assert torch.equal(reg.vectors(a), back.vectors(b))
+    assert reg.state_dict()["row"].tolist() == back.state_dict()["row"].tolist()
