@@ -1,118 +1,119 @@
-# noqa: D205
 """
 # Cooperative Mining
 
-| Import             | `from mining_env import parallel_env`                                          |
-|--------------------|--------------------------------------------------------------------------------|
-| Actions            | Continuous                                                                     |
-| Parallel API       | Yes                                                                            |
-| Manual control     | No                                                                             |
-| Agents             | `agents = ["rover_0", ..., "excavator_0", ..., "refiner_0", ...]`              |
-| Agents (c3 / c4)   | 16 (6 + 5 + 5) / 18 (6 + 6 + 6)                                                |
-| Action shape       | `(3,)`: `(dx, dy, work)`                                                       |
-| Action values      | `Box(-1, 1, (3,), float32)`                                                    |
-| Observation shape  | `(20,)`                                                                        |
-| Observation values | `Box(min(0, empty), high, (20,), float32)`, ``high``: counts and values over ``distance_floor`` |
-| Reward shape       | `(2,)`: `(phi_0 iron, phi_1 calcite)`, the same vector for every agent         |
-| Reward values      | `reward_space(agent)`: `Box(low, high, (2,), float64)`, bounds below            |
+| Import             | `from mining_env import parallel_env`                                  |
+|--------------------|------------------------------------------------------------------------|
+| Actions            | Continuous                                                             |
+| Parallel API       | Yes                                                                    |
+| Manual control     | No                                                                     |
+| Agents             | `agents = ["rover_0", ..., "excavator_0", ..., "refiner_0", ...]`      |
+| Agents (c3 / c4)   | 16 (6 + 5 + 5) / 18 (6 + 6 + 6)                                        |
+| Action shape       | `(3,)`: `(dx, dy, work)`                                               |
+| Action values      | `Box(-1, 1, (3,), float32)`                                            |
+| Observation shape  | `(20,)`                                                                |
+| Observation values | `Box(low, high, (20,), float32)`, finite bounds (see Observations)     |
+| Reward shape       | `(2,)`: `(phi_0 iron, phi_1 calcite)`, the same vector for every agent |
+| Reward values      | `reward_space(agent)`: `Box(low, high, (2,), float64)`, bounds below   |
 
 A team of asymmetric agents mines a square world (paper: Dixit & Tumer, ECAI 2024, section 4). Every ore
-deposit goes through three stages, each done by one class: ``c`` rovers working inside its radius together
-*mark* it, then ``c`` excavators *extract* it, then ``c`` refiners *refine* it (``c`` is the coupling). The team
-has two objectives: the summed value of refined iron, and a calcite score that peaks at ``psi`` refined calcite
+deposit goes through three stages, each done by one class: `c` rovers working inside its radius together
+*mark* it, then `c` excavators *extract* it, then `c` refiners *refine* it (`c` is the coupling). The team
+has two objectives: the summed value of refined iron, and a calcite score that peaks at `psi` refined calcite
 ores. Every agent senses only densities of nearby agents and ores, in four quadrants.
 
 The world is held by pymunk: agents are kinematic bodies, ores are sensor circles of their work radius, and
 one point query per agent returns the candidate agents and ores within its observation radius. The inclusive
-distance tests on those candidates are then done in float64 numpy, exactly as in ``rules.md``, so that the
+distance tests on those candidates are then done in float64 numpy, exactly as in `rules.md`, so that the
 batched torch engine reproduces this env to 1e-9.
 
 ### Observations
 
-Twenty float32 values per agent, each a sum over objects within the agent's observation radius ``obs_r``
-(distance ``d`` floored at ``distance_floor``), split by the quadrant of the vector from the agent to the
-object, ``q = min(floor((atan2(dy, dx) mod 2 pi) / (pi / 2)), 3)`` in world axes (``q = 0``: ``dx > 0, dy >= 0``;
+Twenty float32 values per agent, each a sum over objects within the agent's observation radius `obs_r`
+(distance `d` floored at `distance_floor`), split by the quadrant of the vector from the agent to the
+object, `q = min(floor((atan2(dy, dx) mod 2 pi) / (pi / 2)), 3)` in world axes (`q = 0`: `dx > 0, dy >= 0`;
 a coincident object is in quadrant 0):
 
-| index     | sensor                                                                               |
-|-----------|--------------------------------------------------------------------------------------|
-| 0 - 3     | rover density, quadrants 0 - 3: ``sum 1 / d`` over other rovers                       |
-| 4 - 7     | excavator density, quadrants 0 - 3                                                   |
-| 8 - 11    | refiner density, quadrants 0 - 3                                                     |
-| 12 - 15   | iron density, quadrants 0 - 3: ``sum v_k / d`` over iron ores not yet refined         |
-| 16 - 19   | calcite density, quadrants 0 - 3                                                     |
+| index   | sensor                                                                      |
+|---------|-----------------------------------------------------------------------------|
+| 0 - 3   | rover density, quadrants 0 - 3: `sum 1 / d` over other rovers               |
+| 4 - 7   | excavator density, quadrants 0 - 3                                          |
+| 8 - 11  | refiner density, quadrants 0 - 3                                            |
+| 12 - 15 | iron density, quadrants 0 - 3: `sum v_k / d` over iron ores not yet refined |
+| 16 - 19 | calcite density, quadrants 0 - 3                                            |
 
-A sensor whose quadrant holds no counted object reads ``empty_quadrant_value`` (0 by default). Observations
-are computed from the state after the move and the stage advances of the step.
+A sensor whose quadrant holds no counted object reads `empty_quadrant_value` (0 by default). Observations
+are computed from the state after the move and the stage advances of the step. The observation space is
+bounded: `low = min(0, empty_quadrant_value)`; `high` is the class's agent count (agent sensors) or the type's
+total ore value (ore sensors) over `distance_floor`, for a random layout the most it can hold.
 
 ### Actions
 
-``(dx, dy, work)`` in ``[-1, 1]``; values outside are clipped (NaN raises ``ValueError``). The agent moves
-``max_speed * (dx, dy)`` and is clamped to ``[0, map_size]^2``. It works this step iff ``work >
-work_threshold`` (``presence_only=True``: every agent works). All agents move first; then, for each ore not yet
-refined, if at least ``coupling`` working agents of the class of its stage (rover: unmarked, excavator: marked,
+`(dx, dy, work)` in `[-1, 1]`; values outside are clipped (NaN raises `ValueError`). The agent moves
+`max_speed * (dx, dy)` and is clamped to `[0, map_size]^2`. It works this step iff `work >
+work_threshold` (`presence_only=True`: every agent works). All agents move first; then, for each ore not yet
+refined, if at least `coupling` working agents of the class of its stage (rover: unmarked, excavator: marked,
 refiner: extracted) are within its radius (inclusive), it advances one stage, and that class is credited the
-ore's value (``class_credits``). An ore advances at most once per step.
+ore's value (`class_credits`). An ore advances at most once per step.
 
 ### Rewards
 
-The team fitness ``Phi = (phi_0, phi_1)``: ``phi_0`` is the sum of ``v_k`` over refined iron ores, ``phi_1 = n
-exp(-n / psi)`` with ``n`` refined calcite ores (``phi1_value_weighted=True``: the sum of their values times
-``exp(-n / psi)``). Every agent gets the same 2-vector (float64), MOMAland style: with ``reward_mode="sparse"``
-0 on every step and ``Phi`` on the last; with ``"increments"`` the change of ``Phi``. Either way the rewards of
-an episode sum to ``Phi``. ``reward_space(agent)`` bounds them: ``[0, B]`` (sparse) or ``[(0, -B_1), B]``
-(increments), ``B`` the best ``Phi`` any layout of this env can reach.
+The team fitness `Phi = (phi_0, phi_1)`: `phi_0` is the sum of `v_k` over refined iron ores, `phi_1 = n
+exp(-n / psi)` with `n` refined calcite ores (`phi1_value_weighted=True`: the sum of their values times
+`exp(-n / psi)`). Every agent gets the same 2-vector (float64), MOMAland style: with `reward_mode="sparse"`
+0 on every step and `Phi` on the last; with `"increments"` the change of `Phi`. Either way the rewards of
+an episode sum to `Phi`. `reward_space(agent)` bounds them: `[0, B]` (sparse) or `[(0, -B_1), B]`
+(increments), `B` the best `Phi` any layout of this env can reach.
 
-``infos[agent]["utility"]`` is the class utility of eq. 9 each step: ``lambda_c . (sum of v_k over the iron,
-calcite ores not yet refined whose radius holds the agent)`` (``stage_aware_utility=True``: only ores at the
-agent's own stage). On the last step every info also holds ``team_fitness`` (``Phi``, float64), ``ores_refined``
-(count), ``ores_refined_fraction`` and ``class_credits`` (float64 ``(3,)``: rover, excavator, refiner).
+`infos[agent]["utility"]` is the class utility of eq. 9 each step: `lambda_c . (sum of v_k over the iron,
+calcite ores not yet refined whose radius holds the agent)` (`stage_aware_utility=True`: only ores at the
+agent's own stage). On the last step every info also holds `team_fitness` (`Phi`, float64), `ores_refined`
+(count), `ores_refined_fraction` and `class_credits` (float64 `(3,)`: rover, excavator, refiner).
 
 ### Episode end
 
-Every agent is truncated after ``max_steps`` steps (50); nothing terminates an episode early. After that,
-``agents`` is empty until the next ``reset``.
+Every agent is truncated after `max_steps` steps (50); nothing terminates an episode early. After that,
+`agents` is empty until the next `reset`.
 
 ### Arguments
 
-``CooperativeMiningEnv(config=None, layout=None, render_mode=None)``, or ``parallel_env(preset="c3",
-layout=None, render_mode=None, **config_overrides)``. ``config`` is a :class:`mining_env.config.MiningConfig`
-(default: the ``c3`` preset), every field validated; [A] marks a choice of this package where the paper is
+`CooperativeMiningEnv(config=None, layout=None, render_mode=None)`, or `parallel_env(preset="c3",
+layout=None, render_mode=None, **config_overrides)`. `config` is a `mining_env.config.MiningConfig`
+(default: the `c3` preset), every field validated; [A] marks a choice of this package where the paper is
 silent (SPEC.md):
 
-| field | default | meaning |
-|---|---|---|
-| ``coupling`` | 3 | agents of the right class that must work an ore together (paper: 3 or 4) |
-| ``composition`` | (6, 5, 5) | agents per class (rover, excavator, refiner) [A] for c3; c4: (6, 6, 6) |
-| ``n_iron``, ``n_calcite`` | 8, 8 | ore counts [A] |
-| ``max_steps`` | 50 | episode length ``T`` |
-| ``map_size`` | 100 | side of the square world |
-| ``max_speed`` | 5 | units per step per axis at ``|dx| = 1`` [A] |
-| ``ore_value_range`` | (2, 8) | ``v_k ~ U`` [A: continuous] |
-| ``iron_radius_range`` | (8, 12) | iron work radius ``~ U`` [A] |
-| ``calcite_radius_range`` | (4, 8) | calcite work radius ``~ U`` [A] |
-| ``shared_radius`` | False | both radii from ``U(4, 12)``, the paper's single range |
-| ``obs_radius_range`` | (10, 14) | observation radius per agent ``~ U`` |
-| ``start_region`` | (40, 60) | agents start uniformly in ``[low, high]^2`` [A] |
-| ``distance_floor`` | 1 | sensor distances floored at this value [A] |
-| ``empty_quadrant_value`` | 0 | reading of an empty quadrant [A] |
-| ``work_threshold`` | 0 | the agent works iff ``work >`` this [A] |
-| ``presence_only`` | False | ignore ``work``: every agent in range counts [A] |
-| ``psi`` | 8 | ``phi_1`` peaks at ``psi`` refined calcite ores |
-| ``phi1_value_weighted`` | False | ``phi_1`` weighs refined calcite by value [A] |
-| ``utility_weights`` | ((0.7, 0.3), (0.2, 0.8), (0.5, 0.5)) | ``lambda`` (iron, calcite) per class |
-| ``stage_aware_utility`` | False | utility counts only ores at the agent's own stage [A] |
-| ``reward_mode`` | "sparse" | ``"sparse"`` (``Phi`` at the end) or ``"increments"`` |
-| ``layout_seed`` | 0 | seed of the layout kept for every episode [A] |
-| ``randomize_layout`` | False | a fresh layout at every reset, from the env's seeded RNG |
+| field                  | default                              | meaning                                                                  |
+|------------------------|--------------------------------------|--------------------------------------------------------------------------|
+| `coupling`             | 3                                    | agents of the right class that must work an ore together (paper: 3 or 4) |
+| `composition`          | (6, 5, 5)                            | agents per class (rover, excavator, refiner) [A] for c3; c4: (6, 6, 6)   |
+| `n_iron`, `n_calcite`  | 8, 8                                 | ore counts [A]                                                           |
+| `max_steps`            | 50                                   | episode length `T`                                                       |
+| `map_size`             | 100                                  | side of the square world                                                 |
+| `max_speed`            | 5                                    | units per step per axis at full action `dx = 1` [A]                      |
+| `ore_value_range`      | (2, 8)                               | `v_k ~ U`, continuous [A]                                                  |
+| `iron_radius_range`    | (8, 12)                              | iron work radius `~ U` [A]                                               |
+| `calcite_radius_range` | (4, 8)                               | calcite work radius `~ U` [A]                                            |
+| `shared_radius`        | False                                | both radii from `U(4, 12)`, the paper's single range                     |
+| `obs_radius_range`     | (10, 14)                             | observation radius per agent `~ U`                                       |
+| `start_region`         | (40, 60)                             | agents start uniformly in `[low, high]^2` [A]                            |
+| `distance_floor`       | 1                                    | sensor distances floored at this value [A]                               |
+| `empty_quadrant_value` | 0                                    | reading of an empty quadrant [A]                                         |
+| `work_threshold`       | 0                                    | the agent works iff `work >` this [A]                                    |
+| `presence_only`        | False                                | ignore `work`: every agent in range counts [A]                           |
+| `psi`                  | 8                                    | `phi_1` peaks at `psi` refined calcite ores                              |
+| `phi1_value_weighted`  | False                                | `phi_1` weighs refined calcite by value [A]                              |
+| `utility_weights`      | ((0.7, 0.3), (0.2, 0.8), (0.5, 0.5)) | `lambda` (iron, calcite) per class                                       |
+| `stage_aware_utility`  | False                                | utility counts only ores at the agent's own stage [A]                    |
+| `reward_mode`          | "sparse"                             | `"sparse"` (`Phi` at the end) or `"increments"`                          |
+| `layout_seed`          | 0                                    | seed of the layout kept for every episode [A]                            |
+| `randomize_layout`     | False                                | a fresh layout at every reset, from the env's seeded RNG                 |
 
-``layout``: an explicit :class:`mining_env.config.Layout` (ore positions, types, values, radii; agent classes,
-starts, observation radii). It is the truth: the env's config becomes ``layout.config_for(config)``
-(composition and ore counts from the layout). It cannot be combined with ``randomize_layout=True``.
-``render_mode``: ``None``, ``"rgb_array"`` (uint8 ``H x W x 3`` frames, no display needed) or ``"human"`` (a
+`layout`: an explicit `mining_env.config.Layout` (ore positions, types, values, radii; agent classes,
+starts, observation radii). It is the truth: the env's config becomes `layout.config_for(config)`
+(composition and ore counts from the layout). It cannot be combined with `randomize_layout=True`.
+`render_mode`: `None`, `"rgb_array"` (uint8 `H x W x 3` frames, no display needed) or `"human"` (a
 pygame window).
 
-``env.snapshot()`` returns float64 / int64 copies of the internal state (positions, stages, observations,
+`env.snapshot()` returns float64 / int64 copies of the internal state (positions, stages, observations,
 utilities, class credits, team fitness, t), the reference for parity tests.
 
 ### Version history

@@ -1,6 +1,10 @@
 """Official API checks, registration, determinism, fresh arrays, pickling, spaces, snapshot and rendering."""
 
+import ast
+import dataclasses
+import inspect
 import pickle
+import re
 import subprocess
 import sys
 import warnings
@@ -13,6 +17,8 @@ from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import parallel_api_test
 
 import mining_env
+from mining_env import config as config_module
+from mining_env import cooperative_mining
 from mining_env import CooperativeMiningEnv, CooperativeMiningTeamEnv, LinearReward, make_config, parallel_env
 from mining_env.config import fitness_bounds, layout_for_seed
 
@@ -242,3 +248,20 @@ def test_human_mode_shows_frames_in_a_pygame_window(monkeypatch):
     assert env.render() is None
     env.step({a: np.zeros(3, np.float32) for a in env.agents})
     env.close()
+
+
+def test_the_documentation_page_lists_every_config_field_with_its_a_mark():
+    """Each MiningConfig field has a row in the env's docstring table, marked [A] iff config.py marks it."""
+    tree = ast.parse(inspect.getsource(config_module.MiningConfig))
+    body = tree.body[0].body
+    marked = {}
+    for node, doc in zip(body, body[1:]):
+        if isinstance(node, ast.AnnAssign) and isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant):
+            marked[node.target.id] = "[A]" in doc.value.value
+    assert set(marked) == {f.name for f in dataclasses.fields(mining_env.MiningConfig)}
+    rows = {}
+    for line in cooperative_mining.__doc__.splitlines():
+        for name in re.findall(r"^\| (`\w+`(?:, `\w+`)*)", line):
+            for field in re.findall(r"`(\w+)`", name):
+                rows[field] = "[A]" in line
+    assert rows == marked
