@@ -3,7 +3,7 @@
 The caller evaluates the population (alg. 3, line 3: one episode per team gives ``Phi``, shape ``(M, 2)``, both
 objectives **maximised**) and hands it here with the teams. :func:`next_generation` then
 
-1. sorts the teams into Pareto fronts and computes the crowding distance within each front (line 4-5), with
+1. sorts the teams into Pareto fronts and computes the crowding distance within each front (lines 4-5), with
    pymoo's non-dominated sorting and NSGA-II crowding distance applied to ``-Phi`` (pymoo minimises);
 2. keeps the ``e`` best teams as elites, by front, then by crowding distance, larger first (line 6);
 3. makes each of the ``M - e`` new teams (lines 7-11) from an elite ``t_x ~ U(E)`` and a non-elite ``t_y`` chosen
@@ -36,7 +36,7 @@ from moiim.teams import Teams
 _CROWDING = get_crowding_function("cd")  # NSGA-II crowding distance, pymoo's implementation
 
 
-def check_fitness(phi: np.ndarray, n_teams: int | None = None) -> np.ndarray:
+def _check_fitness(phi: np.ndarray, n_teams: int | None = None) -> np.ndarray:
     """``phi`` as a finite float64 ``(M, 2)`` array (raises ``ValueError`` otherwise)."""
     phi = np.asarray(phi, dtype=np.float64)
     if phi.ndim != 2 or phi.shape[1] != 2 or (n_teams is not None and phi.shape[0] != n_teams):
@@ -54,7 +54,7 @@ def rank_and_crowding(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     extremes, otherwise the sum over objectives of the normalised gap between the two neighbours, divided by
     the number of objectives.
     """
-    f = -check_fitness(phi)  # pymoo minimises
+    f = -_check_fitness(phi)  # pymoo minimises
     rank = np.empty(len(f), dtype=np.int64)
     crowding = np.empty(len(f), dtype=np.float64)
     for r, front in enumerate(NonDominatedSorting().do(f)):
@@ -128,7 +128,7 @@ def next_generation(teams: Teams, phi: np.ndarray, registry: PolicyRegistry, rng
                     mutation_std_scale: float = 0.1) -> Generation:
     """One NSGA-II generation over evaluated teams (alg. 3, lines 4-12); new policies are registered in
     ``registry`` as born in ``generation``. See the module docstring for every rule."""
-    phi = check_fitness(phi, len(teams))
+    phi = _check_fitness(phi, len(teams))
     if isinstance(n_elites, bool) or not isinstance(n_elites, (int, np.integer)) or not 1 <= n_elites <= len(teams):
         raise ValueError(f"n_elites={n_elites!r} is invalid: expected an integer in 1..{len(teams)} (population)")
     for name, value in (("mutation_prob", mutation_prob), ("mutation_fraction", mutation_fraction)):

@@ -10,9 +10,11 @@ All four draw one member of the island's elite archive ``A_i^E`` (:class:`moiim.
 * ``"chebyshev"`` (eq. 5): ``P(theta) ~ varkappa_i(theta) = max_j lambda_j mean_t |Phi_j(t) - Z_j|``, the
   largest weighted deviation from the desired trade-off ``Z`` (it favours the policies furthest from ``Z``).
 
-``lambda`` is the class's ``utility_weights`` row (``mining_env.config``). ``Phi`` and ``Z`` must be in the same
-units as the fitnesses recorded in the archive; the package's default ``Z`` is half of each *normalised*
-objective, i.e. ``Z = 0.5 * fitness_bounds`` in raw units (:func:`default_target`).
+``lambda`` is the class's ``utility_weights`` row (``mining_env.config``). ``Z`` must be in the units of the
+``Phi`` the archive recorded: the default ``Z`` is half of each normalised objective (``TrainConfig.
+target_tradeoff = (0.5, 0.5)``), which is ``Z = target_tradeoff * fitness_bounds`` if the archive holds raw
+``Phi``. (With raw ``Phi``, ``phi_0`` -- up to the summed iron values, about 40 -- outweighs ``phi_1`` -- at most
+``8 / e``, about 2.9 -- in ``kappa`` whatever ``lambda`` is; normalised ``Phi`` lets ``lambda`` decide.)
 
 Members that have played in no team (fresh island products) have ``kappa = varkappa = 0`` and are not on the
 front. Fallbacks, so that a draw is always defined on a non-empty archive:
@@ -31,11 +33,6 @@ import numpy as np
 from moiim.archives import EliteArchive
 
 STRATEGIES: tuple[str, ...] = ("uniform", "uniform_pf", "biased", "chebyshev")
-
-
-def default_target(bounds: np.ndarray) -> np.ndarray:
-    """``Z`` at half of each normalised objective, in raw units: ``0.5 * bounds`` (SPEC 3 [A])."""
-    return 0.5 * np.asarray(bounds, dtype=np.float64)
 
 
 def _vector2(name: str, value: Sequence[float] | None, strategy: str, non_negative: bool) -> np.ndarray:

@@ -65,6 +65,24 @@ def test_crowding_agrees_with_the_textbook_definition_on_random_fronts():
             np.testing.assert_allclose(crowding[front], _reference_crowding(phi[front]), rtol=1e-12)
 
 
+def _pymoo_survival(phi, n_survive):
+    """pymoo's NSGA-II survival on the minimisation problem ``-Phi``."""
+    pop = Population.new("F", -phi, "index", np.arange(len(phi)))
+    return RankAndCrowding().do(Problem(n_var=1, n_obj=2), pop, n_survive=n_survive,
+                                random_state=np.random.default_rng(0))
+
+
+def test_rank_and_crowding_equal_pymoos_on_minus_phi():
+    rng = np.random.default_rng(2)
+    for _ in range(30):
+        phi = rng.uniform(0, 10, size=(rng.integers(1, 40), 2))
+        survivors = _pymoo_survival(phi, len(phi))
+        index = survivors.get("index").astype(int)
+        rank, crowding = rank_and_crowding(phi)
+        assert rank[index].tolist() == survivors.get("rank").astype(int).tolist()
+        assert crowding[index].tolist() == survivors.get("crowding").tolist()
+
+
 def test_elites_agree_with_pymoo_rank_and_crowding_survival_on_minus_phi():
     rng = np.random.default_rng(1)
     for _ in range(50):
@@ -73,9 +91,7 @@ def test_elites_agree_with_pymoo_rank_and_crowding_survival_on_minus_phi():
         e = int(rng.integers(1, m))
         rank, crowding = rank_and_crowding(phi)
         ours = select_elites(rank, crowding, e)
-        pop = Population.new("F", -phi, "index", np.arange(m))
-        survivors = RankAndCrowding().do(Problem(n_var=1, n_obj=2), pop, n_survive=e,
-                                         random_state=np.random.default_rng(0))
+        survivors = _pymoo_survival(phi, e)
         theirs = survivors.get("index").astype(int)
         # pymoo breaks exact ties at random: compare the (rank, crowding) profiles, and the sets when untied
         ours_key = sorted(zip(rank[ours], crowding[ours]))

@@ -6,7 +6,7 @@ import pytest
 from scipy.stats import chisquare
 
 from moiim.archives import EliteArchive
-from moiim.sampling import STRATEGIES, default_target, sample_parent, selection_probabilities
+from moiim.sampling import STRATEGIES, sample_parent, selection_probabilities
 from moiim.teams import Teams
 
 P_MIN = 1e-4  # seeded draws: a fixed outcome; a correct sampler passes far above this, a wrong one far below
@@ -98,6 +98,3 @@ def test_empty_archive_and_negative_fitness_raise():
     with pytest.raises(ValueError, match="non-negative"):
         selection_probabilities(archive, "biased", LAMBDA)
 
-
-def test_default_target_is_half_of_each_normalised_objective():
-    np.testing.assert_array_equal(default_target(np.array([40.0, 2.94])), [20.0, 1.47])
