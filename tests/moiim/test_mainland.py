@@ -270,3 +270,25 @@ def test_bad_generation_arguments_raise(kwargs, match):
                 n_elites=2) | kwargs
     with pytest.raises(ValueError, match=match):
         next_generation(**args)
+
+
+def test_generations_climb_a_toy_bi_objective_problem():
+    """Phi(team) = (mean of the first half of its policies' weights, mean of the second half): elitism keeps the
+    front's extremes, crossover and mutation find better ones, so the front's hypervolume grows."""
+    reg, teams = _population(seed=9)
+    rng = np.random.default_rng(9)
+
+    def evaluate(teams):
+        w = reg.vectors(teams.ids.ravel()).reshape(len(teams), teams.team_size, D)
+        return torch.stack([w[..., :D // 2].mean((1, 2)), w[..., D // 2:].mean((1, 2))], 1).double().numpy()
+
+    phi = evaluate(teams)
+    ref = phi.min(axis=0) - 1.0
+    start = moocore.hypervolume(phi, ref=ref, maximise=True)
+    best = phi.max(axis=0)
+    for g in range(30):
+        teams = next_generation(teams, phi, reg, rng, g + 1, n_elites=2).teams
+        phi = evaluate(teams)
+        assert (phi.max(axis=0) >= best).all()  # the elites hold the extremes of the front
+        best = phi.max(axis=0)
+    assert moocore.hypervolume(phi, ref=ref, maximise=True) > 1.5 * start  # seed 9: 2.30 -> 4.31
