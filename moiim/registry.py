@@ -17,6 +17,9 @@ origin                      parents
 ``ddpg``                    0 or 1  the island's DDPG actor (its previous snapshot as parent, if any)
 ==========================  ======  ==========================================================================
 
+The registry also keeps, per policy, the number of mainland teams it played in and the sum of their ``Phi``
+(:meth:`~PolicyRegistry.record_evaluations`): fig. 6 colours each node by the mean fitness of its teams.
+
 The flat weight vectors (``moiim.policy`` layout) live in one growing ``(capacity, D)`` tensor. A policy that
 nothing refers to any more can be :meth:`~PolicyRegistry.release`\\ d: its row is reused by later policies and
 its lineage record is kept.
@@ -33,6 +36,7 @@ import torch
 
 from mining_env.config import CLASS_NAMES, N_CLASSES
 from moiim.storage import write_csv_atomic
+from moiim.teams import Teams
 
 ORIGINS: tuple[str, ...] = ("init", "crossover", "mutation", "crossover+mutation", "es", "ddpg")
 PARENT_COUNTS: dict[str, tuple[int, ...]] = {
@@ -60,6 +64,8 @@ class PolicyRegistry:
         self._origin: list[int] = []
         self._generation: list[int] = []
         self._parents: list[tuple[int, ...]] = []
+        self._n_teams: list[int] = []
+        self._phi_sum: list[tuple[float, float]] = []
 
     def __len__(self) -> int:
         """Number of policies ever registered (released ones included)."""
@@ -107,6 +113,8 @@ class PolicyRegistry:
             self._origin.append(ORIGINS.index(origin))
             self._generation.append(int(generation))
             self._parents.append(parent_lists[i])
+            self._n_teams.append(0)
+            self._phi_sum.append((0.0, 0.0))
         return np.arange(first, first + n, dtype=np.int64)
 
     def _take_row(self) -> int:
@@ -127,6 +135,17 @@ class PolicyRegistry:
                 raise ValueError(f"policy {i} was already released")
             self._row[i] = _NO_ROW
             self._free_rows.append(row)
+
+    def record_evaluations(self, teams: Teams, phi: np.ndarray) -> None:
+        """Count one evaluated team, and add its ``Phi`` ``(M, 2)``, for every distinct policy in it."""
+        phi = np.asarray(phi, dtype=np.float64)
+        if phi.shape != (len(teams), 2) or not np.all(np.isfinite(phi)):
+            raise ValueError(f"phi has shape {phi.shape}; expected finite ({len(teams)}, 2), one row per team")
+        self._checked_ids(teams.ids)
+        for team_ids, (a, b) in zip(teams.ids, phi):
+            for i in np.unique(team_ids).tolist():
+                self._n_teams[i] += 1
+                self._phi_sum[i] = (self._phi_sum[i][0] + a, self._phi_sum[i][1] + b)
 
     # -- reading -----------------------------------------------------------------------------------------------
     def _checked_ids(self, ids: Sequence[int] | np.ndarray | int) -> np.ndarray:
@@ -161,9 +180,16 @@ class PolicyRegistry:
         return self._parents[int(self._checked_ids(pid)[0])]
 
     # -- lineage -----------------------------------------------------------------------------------------------
+    def n_teams(self, ids: Sequence[int] | np.ndarray) -> np.ndarray:
+        """Number of evaluated teams each of ``ids`` played in (0: it never played on the mainland)."""
+        return np.array([self._n_teams[i] for i in self._checked_ids(ids)], dtype=np.int64)
+
     def lineage(self) -> pd.DataFrame:
         """One row per policy: ``id, class, class_name, origin, generation, parents`` (parent ids joined by
-        ``";"``, empty for none)."""
+        ``";"``, empty for none), ``n_teams`` and ``mean_phi_0, mean_phi_1`` over those teams (empty if none)."""
+        n = np.array(self._n_teams, dtype=np.float64)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_phi = np.array(self._phi_sum, dtype=np.float64).reshape(-1, 2) / np.where(n > 0, n, np.nan)[:, None]
         return pd.DataFrame({
             "id": np.arange(len(self), dtype=np.int64),
             "class": np.array(self._class, dtype=np.int64),
@@ -171,6 +197,9 @@ class PolicyRegistry:
             "origin": [ORIGINS[o] for o in self._origin],
             "generation": np.array(self._generation, dtype=np.int64),
             "parents": [";".join(map(str, ps)) for ps in self._parents],
+            "n_teams": np.array(self._n_teams, dtype=np.int64),
+            "mean_phi_0": mean_phi[:, 0],
+            "mean_phi_1": mean_phi[:, 1],
         })
 
     def write_lineage(self, path: str | os.PathLike) -> None:
@@ -197,6 +226,8 @@ class PolicyRegistry:
             "generation": torch.tensor(self._generation, dtype=torch.int64),
             "parent_counts": torch.tensor(counts, dtype=torch.int64),
             "parents_flat": torch.tensor([p for ps in self._parents for p in ps], dtype=torch.int64),
+            "n_teams": torch.tensor(self._n_teams, dtype=torch.int64),
+            "phi_sum": torch.tensor(self._phi_sum, dtype=torch.float64).reshape(-1, 2),
         }
 
     @classmethod
@@ -212,4 +243,6 @@ class PolicyRegistry:
         registry._generation = state["generation"].tolist()
         flat, ends = state["parents_flat"].tolist(), np.cumsum(state["parent_counts"].tolist()).tolist()
         registry._parents = [tuple(flat[a:b]) for a, b in zip([0] + ends[:-1], ends)]
+        registry._n_teams = state["n_teams"].tolist()
+        registry._phi_sum = [tuple(row) for row in state["phi_sum"].tolist()]
         return registry

@@ -7,6 +7,7 @@ import torch
 
 from moiim.registry import PolicyRegistry
 from moiim.storage import load_checkpoint, save_checkpoint
+from moiim.teams import Teams
 
 D = 7
 
@@ -54,6 +55,22 @@ def test_records_and_lineage_known_answer(tmp_path):
     assert table["class_name"].tolist() == ["rover"] * 5 + ["refiner"]
     assert table["generation"].tolist() == [0, 0, 1, 2, 2, 3]
     assert [str(p) for p in table["parents"]] == ["", "", "0;1", "2", "3", ""]
+    assert table["n_teams"].tolist() == [0] * 6 and (table["mean_phi_0"] == "").all()  # nobody played yet
+
+
+def test_evaluations_are_counted_once_per_team_with_the_mean_team_fitness(tmp_path):
+    reg, _ = _small_tree()
+    teams = Teams([[0, 0, 5], [0, 2, 5]], [[0, 0, 2], [0, 0, 2]])  # policy 0 holds two slots of team 0
+    reg.record_evaluations(teams, np.array([[4.0, 1.0], [2.0, 0.0]]))
+    reg.record_evaluations(teams[1], np.array([[0.0, 2.0]]))
+    assert reg.n_teams([0, 1, 2, 5]).tolist() == [3, 0, 2, 3]
+    table = reg.lineage()
+    np.testing.assert_allclose(table.loc[[0, 2, 5], ["mean_phi_0", "mean_phi_1"]], [[2, 1], [1, 1], [2, 1]])
+    assert table.loc[[1, 3, 4], "mean_phi_0"].isna().all()
+    with pytest.raises(ValueError, match="one row per team"):
+        reg.record_evaluations(teams, np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="not registered"):
+        reg.record_evaluations(Teams([[9]], [[0]]), np.zeros((1, 2)))
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -104,9 +121,10 @@ def test_release_frees_the_row_for_reuse_and_keeps_the_lineage():
 def test_state_dict_round_trips_through_a_weights_only_checkpoint(tmp_path):
     reg, _ = _small_tree()
     reg.release([4])
+    reg.record_evaluations(Teams([[0, 2, 5]], [[0, 0, 2]]), np.array([[1.5, 0.5]]))
     save_checkpoint(tmp_path / "reg.pt", {"registry": reg.state_dict()})
     back = PolicyRegistry.from_state_dict(load_checkpoint(tmp_path / "reg.pt")["registry"])
-    assert back.lineage().equals(reg.lineage())
+    pd.testing.assert_frame_equal(back.lineage(), reg.lineage())
     assert torch.equal(back.vectors([0, 1, 2, 3, 5]), reg.vectors([0, 1, 2, 3, 5]))
     assert not back.has_weights([4])[0]
     # the two registries continue identically
