@@ -1,0 +1,120 @@
+import pytest
+import torch
+
+from moiim.novelty_es import ESConfig, centred_ranks, es_step, knn_novelty
+
+D = 16
+GAIN = 10.0
+FRAMES_PER_ROLLOUT = 50
+
+
+def describe(vectors):
+    """A known map of the parameters: the descriptor is GAIN times the first two coordinates (each vector is
+    'rolled out' once, 50 frames)."""
+    return GAIN * vectors[:, :2], FRAMES_PER_ROLLOUT * len(vectors)
+
+
+ARCHIVE = 0.3 * torch.randn(50, 2, generator=torch.Generator().manual_seed(123))  # a cluster around the origin
+
+
+def novelty_of(theta, config=ESConfig()):
+    return knn_novelty(describe(theta[None])[0], ARCHIVE, config.k).item()
+
+
+def start():
+    theta = torch.zeros(D)
+    theta[:2] = torch.tensor([0.03, 0.01])  # inside the archive's cluster
+    return theta
+
+
+def test_knn_novelty_known_answer():
+    archive = torch.tensor([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])
+    d = torch.tensor([[0.0, 0.0], [0.0, 4.0]])
+    torch.testing.assert_close(knn_novelty(d, archive, k=2), torch.tensor([(0 + 1) / 2, (4 + 17 ** 0.5) / 2]))
+    # k larger than the archive: the mean over all of it.
+    torch.testing.assert_close(knn_novelty(d[:1], archive, k=10), torch.tensor([4.0 / 3.0]))
+    with pytest.raises(ValueError, match="empty"):
+        knn_novelty(d, torch.zeros(0, 2), k=10)
+
+
+def test_centred_ranks():
+    torch.testing.assert_close(centred_ranks(torch.tensor([3.0, 1.0, 2.0, 10.0, -4.0])),
+                               torch.tensor([0.25, -0.25, 0.0, 0.5, -0.5]))
+
+
+def test_raw_update_is_algorithm_1_line_4():
+    config = ESConfig(population=6, sigma=0.1, lr=0.3)
+    seen = []
+
+    def recording(vectors):
+        seen.append(vectors.clone())
+        return describe(vectors)
+
+    theta = start()
+    new, stats = es_step(theta, recording, ARCHIVE, torch.Generator().manual_seed(0), config)
+    eps = (seen[0] - theta) / config.sigma
+    eta = knn_novelty(describe(seen[0])[0], ARCHIVE, config.k)
+    torch.testing.assert_close(new, theta + config.lr / (6 * config.sigma) * (eta[:, None] * eps).sum(0))
+    assert stats.mean_novelty == pytest.approx(eta.mean().item())
+    assert stats.max_novelty == pytest.approx(eta.max().item())
+    assert stats.frames == 6 * FRAMES_PER_ROLLOUT
+    assert torch.equal(theta, start())  # the input is left alone
+
+
+def test_ranked_update_uses_mirrored_pairs_and_centred_ranks():
+    config = ESConfig(population=8, sigma=0.1, lr=0.3, update="ranked")
+    seen = []
+
+    def recording(vectors):
+        seen.append(vectors.clone())
+        return describe(vectors)
+
+    theta = start()
+    new, _ = es_step(theta, recording, ARCHIVE, torch.Generator().manual_seed(0), config)
+    eps = (seen[0] - theta) / config.sigma
+    torch.testing.assert_close(eps[:4], -eps[4:])  # theta + sigma eps_j and theta - sigma eps_j
+    ranks = centred_ranks(knn_novelty(describe(seen[0])[0], ARCHIVE, config.k))
+    torch.testing.assert_close(new, theta + config.lr / (8 * config.sigma) * (ranks[:4] - ranks[4:]) @ eps[:4])
+
+
+@pytest.mark.parametrize("update, min_fraction", [("raw", 0.7), ("ranked", 0.95)])
+def test_an_es_step_raises_novelty(update, min_fraction):
+    """Defaults (Z = 10, sigma = 0.02, lr = 0.002): from a policy inside the archive's cluster, one step raises
+    its novelty for most noise draws and on average (the raw update is noisier), and 20 steps leave the
+    cluster."""
+    config = ESConfig(update=update)
+    theta = start()
+    before = novelty_of(theta)
+    gains = torch.tensor([novelty_of(es_step(theta, describe, ARCHIVE, torch.Generator().manual_seed(seed),
+                                             config)[0]) - before for seed in range(40)])
+    assert (gains > 0).float().mean() >= min_fraction
+    assert gains.mean() > 0
+
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(20):
+        theta, _ = es_step(theta, describe, ARCHIVE, generator, config)
+    assert novelty_of(theta) > before + 1.0  # the archive's cluster has a radius of about 0.6
+
+
+@pytest.mark.parametrize("update", ["raw", "ranked"])
+def test_same_generator_seed_same_step(update):
+    config = ESConfig(update=update)
+    a, stats_a = es_step(start(), describe, ARCHIVE, torch.Generator().manual_seed(4), config)
+    b, stats_b = es_step(start(), describe, ARCHIVE, torch.Generator().manual_seed(4), config)
+    c, _ = es_step(start(), describe, ARCHIVE, torch.Generator().manual_seed(5), config)
+    assert torch.equal(a, b) and stats_a == stats_b
+    assert not torch.equal(a, c)
+
+
+def test_a_describe_that_loses_perturbations_is_refused():
+    with pytest.raises(ValueError, match="returned 9 descriptors for 10"):
+        es_step(start(), lambda v: describe(v[1:]), ARCHIVE, torch.Generator(), ESConfig())
+
+
+@pytest.mark.parametrize("changes, field", [({"population": 1}, "population"), ({"sigma": 0.0}, "sigma"),
+                                            ({"lr": float("inf")}, "lr"), ({"k": 0}, "k"),
+                                            ({"update": "adam"}, "update"),
+                                            ({"population": 9, "update": "ranked"}, "population")])
+def test_bad_config_is_refused_with_the_field_named(changes, field):
+    with pytest.raises(ValueError, match=f"ESConfig.{field}"):
+        ESConfig(**changes)
