@@ -81,31 +81,31 @@ layout=None, render_mode=None, **config_overrides)`. `config` is a `mining_env.c
 (default: the `c3` preset), every field validated; [A] marks a choice of this package where the paper is
 silent (SPEC.md):
 
-| field                  | default                              | meaning                                                                  |
-|------------------------|--------------------------------------|--------------------------------------------------------------------------|
-| `coupling`             | 3                                    | agents of the right class that must work an ore together (paper: 3 or 4) |
-| `composition`          | (6, 5, 5)                            | agents per class (rover, excavator, refiner) [A] for c3; c4: (6, 6, 6)   |
-| `n_iron`, `n_calcite`  | 8, 8                                 | ore counts [A]                                                           |
-| `max_steps`            | 50                                   | episode length `T`                                                       |
-| `map_size`             | 100                                  | side of the square world                                                 |
-| `max_speed`            | 5                                    | units per step per axis at full action `dx = 1` [A]                      |
-| `ore_value_range`      | (2, 8)                               | `v_k ~ U`, continuous [A]                                                  |
-| `iron_radius_range`    | (8, 12)                              | iron work radius `~ U` [A]                                               |
-| `calcite_radius_range` | (4, 8)                               | calcite work radius `~ U` [A]                                            |
-| `shared_radius`        | False                                | both radii from `U(4, 12)`, the paper's single range                     |
-| `obs_radius_range`     | (10, 14)                             | observation radius per agent `~ U`                                       |
-| `start_region`         | (40, 60)                             | agents start uniformly in `[low, high]^2` [A]                            |
-| `distance_floor`       | 1                                    | sensor distances floored at this value [A]                               |
-| `empty_quadrant_value` | 0                                    | reading of an empty quadrant [A]                                         |
-| `work_threshold`       | 0                                    | the agent works iff `work >` this [A]                                    |
-| `presence_only`        | False                                | ignore `work`: every agent in range counts [A]                           |
-| `psi`                  | 8                                    | `phi_1` peaks at `psi` refined calcite ores                              |
-| `phi1_value_weighted`  | False                                | `phi_1` weighs refined calcite by value [A]                              |
-| `utility_weights`      | ((0.7, 0.3), (0.2, 0.8), (0.5, 0.5)) | `lambda` (iron, calcite) per class                                       |
-| `stage_aware_utility`  | False                                | utility counts only ores at the agent's own stage [A]                    |
-| `reward_mode`          | "sparse"                             | `"sparse"` (`Phi` at the end) or `"increments"`                          |
-| `layout_seed`          | 0                                    | seed of the layout kept for every episode [A]                            |
-| `randomize_layout`     | False                                | a fresh layout at every reset, from the env's seeded RNG                 |
+| field                  | default                      | meaning                                                    |
+|------------------------|------------------------------|------------------------------------------------------------|
+| `coupling`             | 3                            | agents of the right class that must work an ore together   |
+| `composition`          | (6, 5, 5)                    | agents per (rover, excavator, refiner) [A] (c4: (6, 6, 6)) |
+| `n_iron`, `n_calcite`  | 8, 8                         | ore counts [A]                                             |
+| `max_steps`            | 50                           | episode length `T`                                         |
+| `map_size`             | 100                          | side of the square world                                   |
+| `max_speed`            | 5                            | units per step per axis at full action `dx = 1` [A]        |
+| `ore_value_range`      | (2, 8)                       | `v_k ~ U`, continuous [A]                                  |
+| `iron_radius_range`    | (8, 12)                      | iron work radius `~ U` [A]                                 |
+| `calcite_radius_range` | (4, 8)                       | calcite work radius `~ U` [A]                              |
+| `shared_radius`        | False                        | both radii from `U(4, 12)`, the paper's single range       |
+| `obs_radius_range`     | (10, 14)                     | observation radius per agent `~ U`                         |
+| `start_region`         | (40, 60)                     | agents start uniformly in `[low, high]^2` [A]              |
+| `distance_floor`       | 1                            | sensor distances floored at this value [A]                 |
+| `empty_quadrant_value` | 0                            | reading of an empty quadrant [A]                           |
+| `work_threshold`       | 0                            | the agent works iff `work >` this [A]                      |
+| `presence_only`        | False                        | ignore `work`: every agent in range counts [A]             |
+| `psi`                  | 8                            | `phi_1` peaks at `psi` refined calcite ores                |
+| `phi1_value_weighted`  | False                        | `phi_1` weighs refined calcite by value [A]                |
+| `utility_weights`      | (.7, .3), (.2, .8), (.5, .5) | `lambda` (iron, calcite) per class                         |
+| `stage_aware_utility`  | False                        | utility counts only ores at the agent's own stage [A]      |
+| `reward_mode`          | "sparse"                     | `"sparse"` (`Phi` at the end) or `"increments"`            |
+| `layout_seed`          | 0                            | seed of the layout kept for every episode [A]              |
+| `randomize_layout`     | False                        | a fresh layout at every reset, from the seeded RNG         |
 
 `layout`: an explicit `mining_env.config.Layout` (ore positions, types, values, radii; agent classes,
 starts, observation radii). It is the truth: the env's config becomes `layout.config_for(config)`
@@ -202,8 +202,7 @@ class MiningWorld:
                 sources.append(i)
                 targets.append(index)
         (ai, aj), (oi, ok) = pairs[_AGENT_CATEGORY], pairs[_ORE_CATEGORY]
-        as_index = lambda values: np.asarray(values, dtype=np.int64)  # noqa: E731
-        return as_index(ai), as_index(aj), as_index(oi), as_index(ok)
+        return tuple(np.asarray(index, dtype=np.int64) for index in (ai, aj, oi, ok))
 
 
 class Neighbourhood(NamedTuple):
@@ -275,22 +274,19 @@ class CooperativeMiningEnv(ParallelEnv, EzPickle):
         self._state: dict[str, Any] | None = None
         self._renderer = None
 
-    def _ore_ceiling(self) -> tuple[np.ndarray, float]:
-        """Per ore type (iron, calcite), the largest total value and single value any played layout can hold:
-        the fixed layout's, or the ceiling of a random one."""
+    def _ore_value_totals(self) -> np.ndarray:
+        """Per ore type (iron, calcite), the most value a played layout holds: the fixed layout's totals, or
+        the ceiling of a random layout (every ore at the top of ``ore_value_range``)."""
         c, lay = self.config, self.layout
         if c.randomize_layout:
-            high = c.ore_value_range[1]
-            return np.array([c.n_iron * high, c.n_calcite * high]), high
-        totals = np.array([lay.ore_values[lay.ore_types == o].sum() for o in range(N_OBJECTIVES)])
-        return totals, float(lay.ore_values.max())
+            return np.array([c.n_iron, c.n_calcite]) * c.ore_value_range[1]
+        return np.array([lay.ore_values[lay.ore_types == o].sum() for o in range(N_OBJECTIVES)])
 
     def _observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Float32 ``(low, high)``. Each sensor is a sum of ``1 / d`` or ``v_k / d`` with ``d >= distance_floor``: bounded by the counts
-        and value totals over ``distance_floor``."""
+        """Float32 ``(low, high)``. A sensor sums ``1 / d`` or ``v_k / d`` with ``d >= distance_floor``, so it is
+        at most the class's agent count or the type's total value over ``distance_floor``."""
         c = self.config
-        ore_totals, _ = self._ore_ceiling()
-        high = np.concatenate([np.repeat(np.asarray(c.composition, float), 4), np.repeat(ore_totals, 4)])
+        high = np.concatenate([np.repeat(np.asarray(c.composition, float), 4), np.repeat(self._ore_value_totals(), 4)])
         high = np.maximum(high / c.distance_floor, c.empty_quadrant_value)
         low = np.full(OBS_DIM, min(0.0, c.empty_quadrant_value))
         # Rounding to float32 is monotone, so a float32 observation stays within the rounded bounds.
@@ -301,10 +297,9 @@ class CooperativeMiningEnv(ParallelEnv, EzPickle):
         c = self.config
         if not c.randomize_layout:
             return fitness_bounds(self.layout, c)
-        totals, high = self._ore_ceiling()
         n = np.arange(c.n_calcite + 1)
-        scale = n * high if c.phi1_value_weighted else n
-        return np.array([totals[0], float(np.max(scale * np.exp(-n / c.psi)))])
+        scale = n * c.ore_value_range[1] if c.phi1_value_weighted else n
+        return np.array([self._ore_value_totals()[0], float(np.max(scale * np.exp(-n / c.psi)))])
 
     # -- spaces ------------------------------------------------------------------------------------------------
     def _check_agent(self, agent: str) -> None:
