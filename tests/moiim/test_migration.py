@@ -2,10 +2,16 @@
 
 import numpy as np
 import pytest
+import torch
 from scipy.stats import chisquare
 
+from moiim.archives import EliteArchive, NoveltyArchive
+from moiim.composition import softmax, update_weights
+from moiim.mainland import next_generation
 from moiim.migration import migrate
-from moiim.teams import Teams
+from moiim.registry import PolicyRegistry
+from moiim.sampling import sample_parent
+from moiim.teams import Teams, sample_teams
 
 P_MIN = 1e-4  # seeded draws: a fixed outcome; a correct sampler passes far above this, a wrong one far below
 POOLS = [np.array([100, 101]), np.array([200, 201, 202]), np.array([300])]
@@ -41,3 +47,54 @@ def test_migration_is_seeded_and_validates_the_elite_count():
     for bad in (-1, 11, 2.0):
         with pytest.raises(ValueError, match="n_elites"):
             migrate(teams, bad, POOLS, np.ones(3) / 3, np.random.default_rng(0))
+
+
+def _cycle(seed):
+    """Two periods of alg. 2 on a toy fitness, with every bookkeeping piece: mainland generations, elite and
+    novelty archives, a chi draw and an island product, the mu update, migration."""
+    d, rng, gen = 8, np.random.default_rng(seed), torch.Generator().manual_seed(seed)
+    reg = PolicyRegistry(d)
+    pools = [reg.add(torch.randn(6, d, generator=gen), c, "init", 0) for c in range(3)]
+    w = np.zeros(3)
+    teams = sample_teams(8, 6, softmax(w), pools, rng)
+
+    def describe(ids):  # a stand-in encoder: the first two weights
+        return reg.vectors(ids)[:, :2]
+
+    elite = [EliteArchive(c, 2) for c in range(3)]
+    novelty = [NoveltyArchive(2) for _ in range(3)]
+    g = 0
+    for _ in range(2):
+        for _ in range(3):
+            phi = reg.vectors(teams.ids.ravel()).reshape(8, 6, d)[..., :2].mean(1).abs().double().numpy()
+            reg.record_evaluations(teams, phi)
+            for c in range(3):
+                novelty[c].add(teams.policies_of_class(c), describe)
+            g += 1
+            out = next_generation(teams, phi, reg, rng, g, n_elites=2)
+            teams = out.teams
+        for c in range(3):
+            elite[c].refresh(teams[:2], phi[out.elites], out.rank[out.elites] == 0, describe)
+            if len(elite[c]):
+                parent = sample_parent(elite[c], "biased", rng, (0.5, 0.5))
+                (product,) = reg.add(reg.vectors([parent]) + 0.01, c, "es", g, [(parent,)])
+                elite[c].add([product], describe)
+                novelty[c].add([product], describe)
+        credits = np.abs(phi).sum(axis=0).tolist() + [0.5]
+        w = update_weights(w, np.array(credits))
+        teams = migrate(teams, 2, [e.ids for e in elite], softmax(w), rng)
+    return teams, reg, elite, novelty
+
+
+def test_a_seeded_bookkeeping_cycle_is_bit_identical_and_the_archives_follow_their_rules():
+    (t1, r1, e1, n1), (t2, r2, e2, n2) = _cycle(3), _cycle(3)
+    assert np.array_equal(t1.ids, t2.ids) and r1.lineage().equals(r2.lineage())
+    for a, b in zip(e1 + n1, e2 + n2):
+        assert np.array_equal(a.ids, b.ids) and np.array_equal(a.descriptors, b.descriptors)
+    for c in range(3):
+        products = [i for i in e1[c].ids if r1.origin(i) == "es"]
+        assert len(products) <= 1 and all(r1.classes(e1[c].ids) == c)
+        assert set(e1[c].ids.tolist()) <= set(n1[c].ids.tolist())  # what is elite has played or is a product
+    played = set(np.flatnonzero(r1.n_teams(np.arange(len(r1))) > 0).tolist())
+    assert set(np.concatenate([n.ids for n in n1]).tolist()) - played <= {
+        i for i in range(len(r1)) if r1.origin(i) == "es"}  # the novelty archives hold players and products
