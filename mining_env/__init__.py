@@ -18,6 +18,7 @@ from mining_env.team_env import CooperativeMiningTeamEnv, LinearReward
 ENV_IDS = {preset: f"mining_env/CooperativeMining{preset.upper()}-v0" for preset in PRESETS}
 """Registered id per preset, the same in Gymnasium's and PettingZoo's registries."""
 TEAM_ENTRY_POINT = "mining_env.team_env:CooperativeMiningTeamEnv"
+VECTOR_ENTRY_POINT = "mining_env.vector_env:MiningVectorEnv"
 
 
 def register_envs() -> None:
@@ -27,7 +28,8 @@ def register_envs() -> None:
     tests run the full ``check_env``)."""
     for preset, env_id in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(env_id, entry_point=TEAM_ENTRY_POINT, kwargs={"preset": preset}, disable_env_checker=True)
+            gym.register(env_id, entry_point=TEAM_ENTRY_POINT, kwargs={"preset": preset}, disable_env_checker=True,
+                         vector_entry_point=VECTOR_ENTRY_POINT)
         if hasattr(pettingzoo, "parallel_registry") and env_id not in pettingzoo.parallel_registry:
             pettingzoo.register("parallel", env_id, entry_point="mining_env.cooperative_mining:parallel_env",
                                 kwargs={"preset": preset})
