@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 from mining_env.config import N_CLASSES
+from moiim.novelty_es import knn_novelty
 from moiim.teams import Teams
 
 Describe = Callable[[np.ndarray], Any]
@@ -200,26 +201,13 @@ class NoveltyArchive:
         self._descriptors[:self._n] = _describe(describe, self.ids, self.latent_dim)
 
     def novelty(self, descriptors: Any, k: int = 10) -> np.ndarray:
-        """``eta`` of each query row: the mean Euclidean distance to its ``k`` nearest members (paper section 2),
-        or to all members when the archive holds fewer than ``k``. Raises on an empty archive."""
+        """``eta`` of each query row ``(q, L)``: the mean Euclidean distance to its ``k`` nearest members (paper
+        section 2), or to all members when the archive holds fewer than ``k`` (``moiim.novelty_es.knn_novelty``,
+        the function NS-ES uses). Raises on an empty archive."""
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
             raise ValueError(f"k={k!r} is invalid: expected an integer >= 1")
-        if self._n == 0:
-            raise ValueError("the novelty archive is empty: novelty is undefined until a policy is added")
-        if isinstance(descriptors, torch.Tensor):
-            descriptors = descriptors.detach().cpu().numpy()
-        queries = np.asarray(descriptors, dtype=np.float64)
-        if queries.ndim != 2 or queries.shape[1] != self.latent_dim:
-            raise ValueError(f"descriptors has shape {queries.shape}; expected (q, {self.latent_dim})")
-        k = min(k, self._n)
-        members = self.descriptors
-        out = np.empty(len(queries))
-        chunk = max(1, 2 ** 22 // (self._n * self.latent_dim))  # bounds the (chunk, n, L) differences: 32 MB
-        for start in range(0, len(queries), chunk):
-            q = queries[start:start + chunk]
-            d = np.sqrt(((q[:, None, :] - members[None, :, :]) ** 2).sum(-1))
-            out[start:start + chunk] = np.partition(d, k - 1, axis=1)[:, :k].mean(axis=1)
-        return out
+        queries = torch.as_tensor(descriptors, dtype=torch.float64)
+        return knn_novelty(queries, torch.from_numpy(self.descriptors), int(k)).numpy()
 
     def state_dict(self) -> dict[str, Any]:
         return {"latent_dim": self.latent_dim, "ids": torch.from_numpy(self.ids.copy()),

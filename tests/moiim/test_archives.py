@@ -107,7 +107,7 @@ def test_bad_inputs_raise():
     with pytest.raises(ValueError, match="NaN"):
         archive.add([1], lambda ids: np.full((1, 2), np.nan))
     archive.add([1], describe)
-    with pytest.raises(ValueError, match="shape"):
+    with pytest.raises(ValueError, match="must be"):
         archive.novelty(np.zeros((1, 3)))
     with pytest.raises(ValueError, match="k="):
         archive.novelty(np.zeros((1, 2)), k=0)
