@@ -113,8 +113,10 @@ starts, observation radii). It is the truth: the env's config becomes `layout.co
 `render_mode`: `None`, `"rgb_array"` (uint8 `H x W x 3` frames, no display needed) or `"human"` (a
 pygame window).
 
-`env.snapshot()` returns float64 / int64 copies of the internal state (positions, stages, observations,
-utilities, class credits, team fitness, t), the reference for parity tests.
+`env.config` is the effective config and `env.layout` the current episode's layout (with
+`randomize_layout=True`, the `layout_seed` one until the first reset). `env.snapshot()` returns float64 /
+int64 copies of the internal state (positions, stages, observations, utilities, class credits, team fitness,
+t), the reference for parity tests.
 
 ### Version history
 
