@@ -145,25 +145,18 @@ class TrajectoryBuffer:
         order = self._order()
         return Trajectories(*(self._data[name][order] for name in _FIELDS))
 
-    def sample_trajectories(self, n: int, generator: torch.Generator) -> Trajectories:
-        """``n`` trajectories drawn uniformly with replacement."""
-        slots = self._draw(n, self._size, generator)
-        return Trajectories(*(self._data[name][slots] for name in _FIELDS))
-
     def sample(self, n: int, generator: torch.Generator) -> Transitions:
         """``n`` transitions drawn uniformly with replacement from all ``len(self) * horizon`` stored ones."""
-        flat = self._draw(n, self.n_transitions, generator)
+        if self._size == 0:
+            raise ValueError("TrajectoryBuffer is empty: add trajectories before sampling")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"TrajectoryBuffer.sample: n={n!r} is invalid: expected an integer >= 1")
+        # Slots below size are the stored ones, whether the buffer is filling or full, so no mapping is needed.
+        flat = torch.randint(self.n_transitions, (n,), generator=generator, device=generator.device).to(self.device)
         slots, t = flat // self.horizon, flat % self.horizon
         d = self._data
         return Transitions(d["obs"][slots, t], d["actions"][slots, t], d["next_obs"][slots, t],
                            d["utility"][slots, t], t == self.horizon - 1)
-
-    def _draw(self, n: int, high: int, generator: torch.Generator) -> torch.Tensor:
-        if high == 0:
-            raise ValueError("TrajectoryBuffer is empty: add trajectories before sampling")
-        _positive_int("sample size n", n)
-        # Slots < size are the stored ones in both the filling and the full phase, so indices need no mapping.
-        return torch.randint(high, (n,), generator=generator, device=generator.device).to(self.device)
 
     # -- checkpoints --------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

@@ -166,7 +166,7 @@ class DDPGLearner:
             raise ValueError(f"DDPGLearner.train: steps={steps!r} is invalid: expected an integer >= 0")
         if start_from is not None:
             self._set_actor(vector_to_actor(start_from.detach().to(torch.float32), self.actor_hidden).to(self.device))
-        cfg, totals = self.config, torch.zeros(3)
+        cfg, totals = self.config, torch.zeros(3, device=self.device)
         for _ in range(steps):
             batch = buffer.sample(cfg.batch_size, generator)
             obs, actions, next_obs = (x.to(self.device, torch.float32) for x in batch[:3])
@@ -187,7 +187,7 @@ class DDPGLearner:
 
             _polyak(self.critic_target, self.critic, cfg.tau)
             _polyak(self.actor_target, self.actor, cfg.tau)
-            totals += torch.tensor([critic_loss.item(), actor_loss.item(), q.mean().item()])
+            totals += torch.stack([critic_loss.detach(), actor_loss.detach(), q.detach().mean()])
         means = (totals / steps).tolist() if steps else [float("nan")] * 3
         return self.actor_vector(), DDPGStats(*means)
 

@@ -105,8 +105,6 @@ def test_same_generator_seed_same_minibatches():
     first = buffer.sample(64, torch.Generator().manual_seed(7))
     again = buffer.sample(64, torch.Generator().manual_seed(7))
     assert all(torch.equal(x, y) for x, y in zip(first, again))
-    traj = buffer.sample_trajectories(5, torch.Generator().manual_seed(7))
-    assert traj.obs.shape == (5, 4, 20) and traj.utility.shape == (5, 4)
 
 
 def test_state_dict_round_trip_through_a_weights_only_file():
