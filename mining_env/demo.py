@@ -16,8 +16,9 @@ import numpy as np
 from mining_env import PRESETS, parallel_env
 
 
-def run_demo(out: Path, preset: str = "c3", seed: int = 0, fps: int = 10) -> dict:
-    env = parallel_env(preset, render_mode="rgb_array")
+def run_demo(out: Path, preset: str = "c3", seed: int = 0, fps: int = 10, **config_overrides) -> dict:
+    """Roll out one random episode, write its last frame and its GIF into ``out``; returns the last info."""
+    env = parallel_env(preset, render_mode="rgb_array", **config_overrides)
     env.reset(seed=seed)
     for space in env.action_spaces.values():
         space.seed(seed)  # one shared space: seeding it once fixes every agent's random actions
@@ -46,8 +47,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for the PNG and the GIF")
     parser.add_argument("--preset", choices=sorted(PRESETS), default="c3")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random actions")
+    parser.add_argument("--max-steps", type=int, default=PRESETS["c3"].max_steps, help="episode length")
     args = parser.parse_args(argv)
-    info = run_demo(args.out, args.preset, args.seed)
+    info = run_demo(args.out, args.preset, args.seed, max_steps=args.max_steps)
     phi = info["team_fitness"]
     print(f"random team on {args.preset}: team fitness (phi_0, phi_1) = ({phi[0]:.3f}, {phi[1]:.3f}); "
           f"ores refined {info['ores_refined']} ({100 * info['ores_refined_fraction']:.0f} %)")
