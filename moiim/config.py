@@ -21,8 +21,13 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-SAMPLING_STRATEGIES = ("uniform", "uniform_pf", "biased", "chebyshev")
-ES_UPDATES = ("raw", "ranked")
+from moiim.autoencoder import AutoencoderConfig
+from moiim.ddpg import DDPGConfig
+from moiim.novelty_es import ESConfig
+
+from moiim.sampling import STRATEGIES as SAMPLING_STRATEGIES
+
+_NESTED = {"autoencoder": AutoencoderConfig, "es": ESConfig, "ddpg": DDPGConfig}
 
 
 def _fail(name: str, value: Any, allowed: str) -> None:
@@ -69,34 +74,19 @@ class TrainConfig:
     """``Z`` for Chebyshev sampling, in normalised objectives. [A]"""
     buffer_capacity: int = 2000
     """Trajectories per class kept in the cyclic replay buffer ``R_i``. [A]"""
-    ae_latent_dim: int = 2
-    """Dimension of the inferred behaviour space. [A]"""
+    autoencoder: AutoencoderConfig = AutoencoderConfig()
+    """The behaviour-space autoencoder (``moiim.autoencoder``; latent dimension 2 [A])."""
     ae_train_steps: int = 200
     """Autoencoder gradient steps at each retrain (once per migration period). [A]"""
+    es: ESConfig = ESConfig(population=8)
+    """NS-ES (``moiim.novelty_es``): ``Z`` perturbations (each costs one team episode), ``sigma``, step size,
+    ``k = 10`` nearest neighbours (paper section 2), ``raw`` (the paper's alg. 1) or ``ranked`` update."""
     es_steps_per_generation: int = 1
     """NS-ES steps each island takes per mainland generation (``N`` over a run). [A]"""
-    es_population: int = 8
-    """``Z``, perturbations per ES step (each costs one team episode). [A]"""
-    es_sigma: float = 0.02
-    """``sigma``, ES perturbation scale. [A]"""
-    es_learning_rate: float = 0.01
-    """``lambda`` of alg. 1, ES step size. [A]"""
-    es_update: str = "raw"
-    """``"raw"``: the paper's alg. 1 update; ``"ranked"``: mirrored sampling and centred ranks (NS-ES paper)."""
-    novelty_k: int = 10
-    """``k`` nearest neighbours in the novelty archive (paper section 2)."""
+    ddpg: DDPGConfig = DDPGConfig()
+    """The islands' DDPG (``moiim.ddpg``)."""
     ddpg_steps_per_generation: int = 10
     """DDPG gradient steps each island takes per mainland generation. [A]"""
-    ddpg_batch_size: int = 256
-    """Transitions per DDPG minibatch. [A]"""
-    ddpg_gamma: float = 0.95
-    """DDPG discount. [A]"""
-    ddpg_actor_lr: float = 1e-4
-    """DDPG actor learning rate. [A]"""
-    ddpg_critic_lr: float = 1e-3
-    """DDPG critic learning rate. [A]"""
-    ddpg_tau: float = 0.005
-    """DDPG target-network Polyak rate. [A]"""
 
     # -- team composition (alg. 2, line 12) ------------------------------------------------------------------
     mu_learning_rate: float = 1e-5
@@ -118,7 +108,7 @@ class TrainConfig:
         self.env_config()  # validates the overridden values, naming the field
 
         positive_ints = ("total_frames", "checkpoint_every", "population_size", "migration_period",
-                         "buffer_capacity", "ae_latent_dim", "es_population", "novelty_k", "ddpg_batch_size")
+                         "buffer_capacity")
         non_negative_ints = ("seed", "n_elites", "ae_train_steps", "es_steps_per_generation",
                              "ddpg_steps_per_generation")
         for name in positive_ints + non_negative_ints:
@@ -131,20 +121,16 @@ class TrainConfig:
         for name in ("mutation_prob", "mutation_fraction"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 _fail(name, getattr(self, name), "expected a probability in [0, 1]")
-        if not 0.0 < self.ddpg_gamma < 1.0:
-            _fail("ddpg_gamma", self.ddpg_gamma, "expected a number in (0, 1)")
-        if not 0.0 < self.ddpg_tau <= 1.0:
-            _fail("ddpg_tau", self.ddpg_tau, "expected a number in (0, 1]")
-        for name in ("mutation_std_scale", "es_sigma", "es_learning_rate", "ddpg_actor_lr", "ddpg_critic_lr",
-                     "mu_learning_rate", "mu_entropy"):
+        for name in ("mutation_std_scale", "mu_learning_rate", "mu_entropy"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 \
-                    or (value == 0 and name in ("es_sigma",)):
-                _fail(name, value, "expected a finite number >= 0" + (" (> 0)" if name == "es_sigma" else ""))
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value < 0:
+                _fail(name, value, "expected a finite number >= 0")
         if self.sampling not in SAMPLING_STRATEGIES:
             _fail("sampling", self.sampling, f"expected one of {SAMPLING_STRATEGIES}")
-        if self.es_update not in ES_UPDATES:
-            _fail("es_update", self.es_update, f"expected one of {ES_UPDATES}")
+        for name, kind in _NESTED.items():
+            if not isinstance(getattr(self, name), kind):
+                _fail(name, getattr(self, name), f"expected a {kind.__name__}")
         try:
             target = tuple(float(z) for z in self.target_tradeoff)
         except (TypeError, ValueError):
@@ -178,6 +164,9 @@ class TrainConfig:
         values = dict(values)
         if "env_overrides" in values:
             values["env_overrides"] = tuple(dict(values["env_overrides"]).items())
+        for name, kind in _NESTED.items():
+            if isinstance(values.get(name), Mapping):
+                values[name] = kind(**values[name])
         return cls(**values)
 
 
@@ -185,7 +174,7 @@ PRESETS: dict[str, TrainConfig] = {
     "paper-c3": TrainConfig(env_preset="c3", total_frames=1_500_000),
     "paper-c4": TrainConfig(env_preset="c4", total_frames=1_500_000),
     "demo": TrainConfig(env_preset="c3", total_frames=60_000, population_size=12, n_elites=3,
-                        migration_period=5, es_population=4, ae_train_steps=50, checkpoint_every=5),
+                        migration_period=5, es=ESConfig(population=4), ae_train_steps=50, checkpoint_every=5),
 }
 """``paper-c3`` / ``paper-c4``: the paper's section 4.2 values where it gives them; ``demo``: a few minutes."""
 

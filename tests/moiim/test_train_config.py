@@ -7,7 +7,7 @@ def test_presets_hold_the_papers_values():
     for name in ("paper-c3", "paper-c4"):
         cfg = PRESETS[name]
         assert (cfg.mutation_prob, cfg.mutation_fraction) == (0.3, 0.15)
-        assert (cfg.mu_learning_rate, cfg.mu_entropy, cfg.novelty_k) == (1e-5, 0.01, 10)
+        assert (cfg.mu_learning_rate, cfg.mu_entropy, cfg.es.k) == (1e-5, 0.01, 10)
         assert cfg.total_frames == 1_500_000
     assert PRESETS["paper-c3"].env_config().coupling == 3 and PRESETS["paper-c4"].env_config().coupling == 4
     assert PRESETS["paper-c4"].env_config().n_agents == 18
@@ -24,15 +24,22 @@ def test_round_trip_through_a_dict():
     ("n_elites", 20, "n_elites=20"),
     ("mutation_prob", 1.5, "mutation_prob=1.5"),
     ("sampling", "greedy", "sampling='greedy'"),
-    ("es_update", "adam", "es_update='adam'"),
     ("target_tradeoff", (0.5,), "target_tradeoff"),
     ("env_preset", "c5", "env_preset='c5'"),
-    ("ddpg_gamma", 1.0, "ddpg_gamma=1.0"),
-    ("es_sigma", 0.0, "es_sigma=0.0"),
+    ("es", {"sigma": 0.1}, "es="),
 ])
 def test_bad_values_name_the_field(field, value, words):
     with pytest.raises(ValueError, match=words.replace("(", r"\(").replace(")", r"\)")):
         TrainConfig(**{field: value})
+
+
+def test_nested_configs_round_trip_and_validate():
+    from moiim.novelty_es import ESConfig
+
+    cfg = TrainConfig(es=ESConfig(population=6, update="ranked"))
+    assert TrainConfig.from_dict(cfg.to_dict()).es == cfg.es
+    with pytest.raises(ValueError, match="ESConfig.sigma=0.0"):
+        TrainConfig.from_dict({**cfg.to_dict(), "es": {**cfg.to_dict()["es"], "sigma": 0.0}})
 
 
 def test_bad_env_override_names_the_env_field():
