@@ -45,19 +45,30 @@ from mining_env.config import ACT_DIM, N_CLASSES, N_OBJECTIVES, OBS_DIM, REFINED
 _DTYPES = (torch.float32, torch.float64)
 
 
-def _quadrant(dx: torch.Tensor, dy: torch.Tensor) -> torch.Tensor:
-    """``min(floor((atan2(dy, dx) mod 2 pi) / (pi / 2)), 3)`` by sign tests, as int64.
+_QUADRANT_OF_SIGNS = torch.tensor([2, 2, 1, 3, 0, 1, 3, 0, 0])
+"""Quadrant by ``(sign dx, sign dy)``, at index ``3 (sign dx + 1) + (sign dy + 1)``."""
 
-    Quadrant ``q`` is the half-open angle range ``[q pi/2, (q+1) pi/2)``, so the axes belong to the quadrant
-    they start: ``+x -> 0``, ``+y -> 1``, ``-x -> 2``, ``-y -> 3``, and a coincident object (``atan2(0, 0) = 0``)
-    is in 0. ``h1`` says "angle in ``[pi/2, 3 pi/2)``", ``h2`` "angle in ``[pi, 2 pi)``"; then
-    ``q = 2 h2 + (h1 xor h2)``. Differences of positions are never ``-0`` (``x - x = +0``), so the sign of zero
-    never matters. The float ``atan2`` formula can only differ from this exact rule when an object lies within
-    about 1e-16 radians of an axis without being on it, which continuous positions do not produce.
+
+def _quadrant(dx: torch.Tensor, dy: torch.Tensor, table: torch.Tensor = _QUADRANT_OF_SIGNS) -> torch.Tensor:
+    """``min(floor((atan2(dy, dx) mod 2 pi) / (pi / 2)), 3)`` from the signs of ``dx`` and ``dy``, as int64.
+
+    Quadrant ``q`` is the half-open angle range ``[q pi/2, (q+1) pi/2)``, so an axis belongs to the quadrant
+    it starts: ``+x -> 0``, ``+y -> 1``, ``-x -> 2``, ``-y -> 3``, and a coincident object (``atan2(0, 0) = 0``)
+    is in 0. Differences of positions are never ``-0`` (``x - x = +0``), so the sign of zero never matters.
+    The float ``atan2`` formula can only differ from this exact rule for an object within about 1e-16 radians
+    of an axis without being on it, which continuous positions do not produce.
     """
-    h1 = torch.where(dx == 0, dy > 0, dx < 0)
-    h2 = torch.where(dy == 0, dx < 0, dy < 0)
-    return (h1 ^ h2).long() + 2 * h2.long()
+    signs = torch.add(torch.sign(dy), torch.sign(dx), alpha=3).add_(4).long()
+    return table.take(signs)
+
+
+def _within(distance: torch.Tensor, radius: torch.Tensor) -> torch.Tensor:
+    """``1.0`` where ``distance <= radius``, else ``0.0``, in their dtype.
+
+    Float arithmetic instead of a bool compare-and-select, which are several times slower on CPU: the sign of
+    ``radius - distance`` is exact (0 only when they are equal), so this is the inclusive test exactly.
+    """
+    return torch.sub(radius, distance).sign_().add_(1.0).clamp_(max=1.0)
 
 
 def _as_layouts(layouts: Layout | Sequence[Layout], batch_size: int | None) -> list[Layout]:
@@ -94,6 +105,7 @@ class BatchedMiningEngine:
         b, s, k = self.batch_size, self.n_agents, self.n_ores
         kw = dict(device=self.device, dtype=dtype)
         self._classes3 = torch.arange(N_CLASSES, device=self.device)
+        self._quadrant_table = _QUADRANT_OF_SIGNS.to(self.device)
         self._lambda = torch.tensor(config.utility_weights, **kw)  # (3 classes, 2 types)
         # Sensed objects: agents then ores. Their positions share one buffer so that a step writes the agents'
         # part in place; ``positions`` is a view of it.
@@ -210,9 +222,12 @@ class BatchedMiningEngine:
         self.positions.add_(a[..., :2] * cfg.max_speed).clamp_(0.0, cfg.map_size)
         dx, dy, dist = self._geometry()
         # 3-5. ores whose stage class has enough working agents in range advance, crediting that class.
-        in_ore = dist[:, :, s:] <= self.ore_radii[:, None, :]  # (B,S,K)
-        counted = in_ore if cfg.presence_only else in_ore & (a[:, :, 2:3] > cfg.work_threshold)
-        workers = torch.bmm(self._class_onehot, counted.to(self.dtype))  # (B,3,K) per class
+        in_ore = _within(dist[:, :, s:], self.ore_radii[:, None, :])  # (B,S,K), 1.0 / 0.0
+        if cfg.presence_only:
+            counted = in_ore
+        else:
+            counted = in_ore * (a[:, :, 2:3] > cfg.work_threshold)
+        workers = torch.bmm(self._class_onehot, counted)  # (B,3,K) working agents per class
         advance = (workers >= cfg.coupling) & (self.stages[:, None, :] == self._classes3[None, :, None])
         self.class_credits.add_(torch.bmm(advance.to(self.dtype), self.ore_values[:, :, None])[:, :, 0])
         self.stages.add_(advance.any(dim=1))
@@ -220,10 +235,11 @@ class BatchedMiningEngine:
         alive = self.stages < REFINED
         # 8. utility (eq. 9) over the ores in range that still count.
         if cfg.stage_aware_utility:
-            counts = in_ore & (self.stages[:, None, :] == self.agent_classes[:, :, None])
+            at_own_stage = self.stages[:, None, :] == self.agent_classes[:, :, None]
+            weight = self._utility_weight * at_own_stage
         else:
-            counts = in_ore & alive[:, None, :]
-        utility = (counts * self._utility_weight).sum(dim=2)
+            weight = self._utility_weight * alive[:, None, :]
+        utility = (in_ore * weight).sum(dim=2)
         obs = self._observe(dx, dy, dist, alive)
         # 9. Phi and the reward.
         previous = self.team_fitness
@@ -236,9 +252,11 @@ class BatchedMiningEngine:
 
     # -- pieces of a step -----------------------------------------------------------------------------------
     def _geometry(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Displacements and distances from every agent to every object, ``(B, S, O)`` each."""
-        rel = self._objects[:, None, :, :] - self.positions[:, :, None, :]
-        dx, dy = rel[..., 0], rel[..., 1]
+        """Displacements (object - agent) and distances from every agent to every object, ``(B, S, O)`` each,
+        contiguous (strided x/y views would slow every later op)."""
+        objects, agents = self._objects[:, None, :, :], self.positions[:, :, None, :]
+        dx = objects[..., 0] - agents[..., 0]
+        dy = objects[..., 1] - agents[..., 1]
         return dx, dy, torch.sqrt(dx * dx + dy * dy)
 
     def _observe(self, dx: torch.Tensor, dy: torch.Tensor, dist: torch.Tensor, alive: torch.Tensor
@@ -246,14 +264,14 @@ class BatchedMiningEngine:
         """The 20 density sensors of every agent (rules step 7) from the current state."""
         cfg = self.config
         numerator = torch.cat([self._agent_ones, self.ore_values * alive], dim=1)[:, None, :]  # (B,1,O)
-        seen = dist <= self._sense_radius
-        density = torch.where(seen, numerator, 0.0) / dist.clamp(min=cfg.distance_floor)
-        bins = self._object_bins + _quadrant(dx, dy)
+        seen = _within(dist, self._sense_radius)
+        density = seen.mul_(numerator).div_(dist.clamp(min=cfg.distance_floor))
+        bins = self._object_bins + _quadrant(dx, dy, self._quadrant_table)
         obs = torch.zeros(self.batch_size, self.n_agents, OBS_DIM, device=self.device, dtype=self.dtype)
         obs.scatter_add_(2, bins, density)
         if cfg.empty_quadrant_value != 0.0:
-            counted = seen & torch.cat([self._agent_ones.bool(), alive], dim=1)[:, None, :]
-            hits = torch.zeros_like(obs).scatter_add_(2, bins, counted.to(self.dtype))
+            counted = _within(dist, self._sense_radius) * torch.cat([self._agent_ones, alive], dim=1)[:, None, :]
+            hits = torch.zeros_like(obs).scatter_add_(2, bins, counted)
             obs = torch.where(hits > 0, obs, cfg.empty_quadrant_value)
         return obs
 

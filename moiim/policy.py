@@ -138,5 +138,18 @@ class PolicyStack:
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             x = torch.baddbmm(b, x, w)
-            x = torch.relu(x) if i < last else torch.tanh(x)
+            x = x.relu_() if i < last else x.tanh_()  # in place: x is this layer's fresh output
         return x
+
+    def act_teams(self, obs: torch.Tensor) -> torch.Tensor:
+        """``obs (B, S, 20) -> actions (B, S, 3)`` for ``B`` teams of ``S`` agents, each agent its own row.
+
+        Rows are team-major: row ``b * S + j`` is agent ``j`` of team ``b``. This is the policy of a batched
+        rollout: ``mining_env.engine.rollout(engine, stack.act_teams)``. ``obs`` is cast to the weights' dtype.
+        """
+        b, s = obs.shape[0], obs.shape[1]
+        if obs.ndim != 3 or b * s != len(self):
+            raise ValueError(f"obs has shape {tuple(obs.shape)}; expected (teams, agents, {OBS_DIM}) with "
+                             f"teams * agents = {len(self)} rows of this stack")
+        x = obs.reshape(b * s, 1, obs.shape[2]).to(self.weights[0].dtype)
+        return self(x).reshape(b, s, -1)
