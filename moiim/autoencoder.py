@@ -21,8 +21,8 @@ The trajectory summary (decision, [A])
 
     The sensors are sums of ``v / d`` with ``d`` floored at 1, heavy-tailed (one close ore dominates), so each
     sensor value is compressed by ``symlog(x) = sign(x) log(1 + |x|)``, and then every input is standardised
-    with the mean and standard deviation of the buffer's summaries; without the compression the squared error
-    would mostly fit the few steps spent next to an object.
+    with the mean and standard deviation of the buffer's summaries (the deviation floored at 0.1); without the
+    compression the squared error would mostly fit the few steps spent next to an object.
 
 Stability of the latent
     The input statistics are recomputed at each retrain, from the data it trains on, and frozen until the next.
@@ -53,6 +53,8 @@ from moiim.buffers import TrajectoryBuffer
 
 LATENT_DIM = 2
 """Dimension of the behaviour space [A] (SPEC 3)."""
+MIN_INPUT_STD = 0.1
+"""Floor of the input standard deviations (inputs are symlog sensors and actions, of order 1)."""
 
 
 def _check(name: str, value: Any, ok: bool, allowed: str) -> None:
@@ -177,8 +179,9 @@ class BehaviourAutoencoder:
         stored = buffer.trajectories()
         raw = self._summaries(stored.next_obs, stored.actions)
         self._stats["in_mean"] = raw.mean(0)
-        # A constant input (an absent class, say) would divide by 0; it stays 0 after centring instead.
-        self._stats["in_std"] = raw.std(0, correction=0).clamp_min(1e-6)
+        # Floored: an input that (nearly) never varies in the buffer, e.g. the sensors of a class absent from
+        # every team so far, must not blow up the code of a later trajectory that does vary there.
+        self._stats["in_std"] = raw.std(0, correction=0).clamp_min(MIN_INPUT_STD)
         x = (raw - self._stats["in_mean"]) / self._stats["in_std"]
 
         loss_before = self._loss(x)

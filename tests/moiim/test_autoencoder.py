@@ -73,8 +73,8 @@ def test_loss_falls_on_real_trajectories(real_buffer):
     buffer, _ = real_buffer
     ae = BehaviourAutoencoder(seed=0)
     stats = ae.retrain(buffer, steps=400, generator=torch.Generator().manual_seed(0))
-    # Standardised inputs: a network that outputs the mean has loss about 1 (some inputs are constant, so less).
-    assert 0.8 < stats.loss_before < 1.1
+    # Centred inputs of variance <= 1 (a deviation below the 0.1 floor gives less): predicting the mean scores <= 1.
+    assert 0.3 < stats.loss_before < 1.1
     assert stats.loss_after < 0.6 * stats.loss_before
     again = ae.retrain(buffer, steps=200, generator=torch.Generator().manual_seed(1))
     assert again.loss_before == pytest.approx(stats.loss_after, rel=1e-5)  # same data: warm start, same stats
@@ -129,16 +129,21 @@ def test_seeded_retrain_is_deterministic_and_a_checkpoint_continues_identically(
     assert torch.equal(restored.encode(stored.next_obs, stored.actions), a.encode(stored.next_obs, stored.actions))
 
 
-def test_a_constant_input_does_not_break_the_normaliser():
+def test_an_input_constant_in_the_buffer_does_not_blow_up_later_codes():
     buffer = TrajectoryBuffer(capacity=64, horizon=10)
     g = torch.Generator().manual_seed(0)
     obs = torch.rand(64, 10, 20, generator=g)
     obs[..., :12] = 0.0  # no other agent ever seen: 12 constant sensors
-    buffer.add(obs, torch.rand(64, 10, 3, generator=g), obs, torch.rand(64, 10, generator=g))
+    actions = torch.rand(64, 10, 3, generator=g)
+    buffer.add(obs, actions, obs, torch.rand(64, 10, generator=g))
     ae = BehaviourAutoencoder(AutoencoderConfig(n_windows=5))
     stats = ae.retrain(buffer, steps=30, generator=g)
     assert math.isfinite(stats.loss_after)
-    assert torch.isfinite(ae.encode(obs, buffer.trajectories().actions)).all()
+    seen = ae.encode(obs, actions)
+    crowded = obs.clone()
+    crowded[..., :12] = 0.5  # a later trajectory that does meet other agents
+    codes = ae.encode(crowded, actions)
+    assert torch.isfinite(codes).all() and codes.abs().max() < 100 * seen.abs().max()
 
 
 @pytest.mark.parametrize("field, value", [("n_windows", 0), ("hidden", ()), ("latent_dim", 1.5), ("lr", 0.0),
