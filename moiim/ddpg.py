@@ -16,7 +16,8 @@ Networks: the actor is :class:`moiim.policy.Actor` (20 -> 64 -> 64 -> 64 -> 3, t
 takes ``[s, a]`` (23 values) through 3 hidden ReLU layers of 64 (paper 4.2.2) to one value (the paper says
 "three output neurons" for both networks; a Q-value of one scalar reward is one number).
 
-The update (CleanRL's, which is the paper's DDPG without exploration noise, since nothing is collected):
+The update (CleanRL's, without exploration noise since nothing is collected, and with the actor updated at every
+step as in the original DDPG; CleanRL updates it every other step):
 
     y = u + gamma * (1 - done) * Q'(s', pi'(s'))       critic: minimise (Q(s, a) - y)^2
     actor: maximise Q(s, pi(s))                         targets: p' <- tau p + (1 - tau) p'
