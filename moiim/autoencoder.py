@@ -3,7 +3,9 @@
 An island infers its behaviour space from the trajectories in its replay buffer: an autoencoder is trained to
 reconstruct a fixed-length summary of each trajectory, and its 2-D latent code [A: SPEC 3] is the behaviour
 descriptor that both archives and NS-ES's novelty use. After every :meth:`BehaviourAutoencoder.retrain` the
-latent space has moved, so the caller re-projects both archives with :meth:`BehaviourAutoencoder.encode`.
+latent space has moved, so the caller re-projects both archives: it keeps each archived policy's summary
+(:meth:`BehaviourAutoencoder.summarize`, network-independent) and maps them again with
+:meth:`BehaviourAutoencoder.encode_summaries` (:meth:`BehaviourAutoencoder.encode` does both at once).
 
 The trajectory summary (decision, [A])
     A trajectory's states ``s_1 .. s_T`` (the ``next_obs`` its actions led to; ``s_0`` is the start state, set
@@ -147,7 +149,10 @@ class BehaviourAutoencoder:
     def device(self) -> torch.device:
         return self._stats["in_mean"].device
 
-    def _summaries(self, next_obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    def summarize(self, next_obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """The fixed-size summaries ``(N, n_windows * (obs_dim + act_dim))`` of trajectories
+        ``next_obs (N, T, obs_dim)``, ``actions (N, T, act_dim)``: what to keep per archived policy, since they do
+        not depend on the network, and :meth:`encode_summaries` maps them into the current latent space."""
         if next_obs.ndim != 3 or next_obs.shape[2] != self.obs_dim or actions.ndim != 3 \
                 or actions.shape[2] != self.act_dim:
             raise ValueError(f"BehaviourAutoencoder: next_obs {tuple(next_obs.shape)} and actions "
@@ -156,14 +161,22 @@ class BehaviourAutoencoder:
         return summarize(next_obs.to(**as_float), actions.to(**as_float), self.config.n_windows)
 
     @torch.no_grad()
-    def encode(self, next_obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Behaviour descriptors ``(N, latent_dim)`` of trajectories ``next_obs (N, T, obs_dim)``,
-        ``actions (N, T, act_dim)``."""
+    def encode_summaries(self, summaries: torch.Tensor) -> torch.Tensor:
+        """Behaviour descriptors ``(N, latent_dim)`` of summaries from :meth:`summarize`."""
         if not self.fitted:
             raise RuntimeError("BehaviourAutoencoder.encode before the first retrain: the latent space and its "
                                "normalisers are defined by retrain(buffer, steps)")
-        x = (self._summaries(next_obs, actions) - self._stats["in_mean"]) / self._stats["in_std"]
+        n_in = self._stats["in_mean"].numel()
+        if summaries.ndim != 2 or summaries.shape[1] != n_in:
+            raise ValueError(f"BehaviourAutoencoder.encode_summaries: summaries have shape {tuple(summaries.shape)}; "
+                             f"expected (N, {n_in})")
+        x = (summaries.to(self.device, torch.float32) - self._stats["in_mean"]) / self._stats["in_std"]
         return (self.encoder(x) - self._stats["z_mean"]) / self._stats["z_std"]
+
+    def encode(self, next_obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Behaviour descriptors ``(N, latent_dim)`` of trajectories ``next_obs (N, T, obs_dim)``,
+        ``actions (N, T, act_dim)``."""
+        return self.encode_summaries(self.summarize(next_obs, actions))
 
     @torch.no_grad()
     def _loss(self, x: torch.Tensor) -> float:
@@ -177,7 +190,7 @@ class BehaviourAutoencoder:
         if len(buffer) == 0:
             raise ValueError("BehaviourAutoencoder.retrain: the buffer is empty")
         stored = buffer.trajectories()
-        raw = self._summaries(stored.next_obs, stored.actions)
+        raw = self.summarize(stored.next_obs, stored.actions)
         self._stats["in_mean"] = raw.mean(0)
         # Floored: an input that (nearly) never varies in the buffer, e.g. the sensors of a class absent from
         # every team so far, must not blow up the code of a later trajectory that does vary there.

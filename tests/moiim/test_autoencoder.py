@@ -96,6 +96,23 @@ def test_latent_is_standardised_and_carries_the_behaviour(real_buffer):
     assert accuracy > 0.55
 
 
+def test_stored_summaries_reproject_like_their_trajectories_after_a_retrain(real_buffer):
+    """An archive keeps summaries, not trajectories: after each retrain, encoding them must give what encoding
+    the trajectories would."""
+    buffer, _ = real_buffer
+    stored = buffer.trajectories()
+    ae = BehaviourAutoencoder(seed=2)
+    kept = ae.summarize(stored.next_obs[:20], stored.actions[:20])
+    assert kept.shape == (20, 10 * 23)
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(2):
+        ae.retrain(buffer, steps=30, generator=generator)
+        torch.testing.assert_close(ae.encode_summaries(kept), ae.encode(stored.next_obs[:20], stored.actions[:20]),
+                                   rtol=0, atol=0)
+    with pytest.raises(ValueError, match=r"expected \(N, 230\)"):
+        ae.encode_summaries(kept[:, :200])
+
+
 def test_encode_before_retrain_is_refused():
     ae = BehaviourAutoencoder()
     with pytest.raises(RuntimeError, match="retrain"):
