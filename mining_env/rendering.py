@@ -31,36 +31,52 @@ def _legend_handles() -> list:
     return handles
 
 
+class FrameDrawer:
+    """Draws frames of one layout. The map, axes and legend are drawn once; each frame restores them and draws
+    only the ores, agents and title on top (matplotlib blitting), about ten times faster than a full draw."""
+
+    def __init__(self, layout: Layout, config: MiningConfig, size_px: int = 640):
+        dpi = 100
+        self.layout, self.config = layout, config
+        self.fig = Figure(figsize=(size_px * 1.3 / dpi, size_px / dpi), dpi=dpi)
+        self.canvas = FigureCanvasAgg(self.fig)
+        ax = self.fig.add_axes((0.04, 0.05, 0.68, 0.86))
+        ax.set_xlim(0, config.map_size)
+        ax.set_ylim(0, config.map_size)
+        ax.set_aspect("equal")
+        ax.set_facecolor("#f4efe6")
+        ax.tick_params(labelsize=7)
+        self.fig.legend(handles=_legend_handles(), loc="center left", bbox_to_anchor=(0.74, 0.5), fontsize=8,
+                        frameon=False)
+        self.ores = [ax.add_patch(Circle((x, y), radius, edgecolor=ORE_COLOURS[ore_type], linewidth=1.2,
+                                         animated=True))
+                     for (x, y), ore_type, radius in zip(layout.ore_positions, layout.ore_types, layout.ore_radii)]
+        self.agents = [ax.scatter([], [], c=colour, marker=marker, s=36, edgecolors="black", linewidths=0.5,
+                                  zorder=3, animated=True) for colour, marker in CLASS_STYLES]
+        self.title = ax.set_title("", fontsize=9, animated=True)
+        self.canvas.draw()
+        self.background = self.canvas.copy_from_bbox(self.fig.bbox)
+
+    def draw(self, state: dict) -> np.ndarray:
+        """One ``(H, W, 3)`` uint8 frame of ``state`` (the env's snapshot dict)."""
+        for ore, ore_type, stage in zip(self.ores, self.layout.ore_types, state["stages"]):
+            ore.set_facecolor((*_rgb(ORE_COLOURS[ore_type]), STAGE_ALPHA[stage]))
+            ore.set_linestyle("--" if stage == 0 else "-")
+        for cls, agents in enumerate(self.agents):
+            agents.set_offsets(state["positions"][self.layout.agent_classes == cls])
+        phi = state["team_fitness"]
+        refined = int((state["stages"] == REFINED).sum())
+        self.title.set_text(f"t = {state['t']} / {self.config.max_steps}    Phi = ({phi[0]:.2f}, {phi[1]:.2f})"
+                            f"    refined {refined} / {self.layout.n_ores}")
+        self.canvas.restore_region(self.background)
+        for artist in (*self.ores, *self.agents, self.title):
+            self.fig.draw_artist(artist)
+        return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
+
+
 def draw_frame(layout: Layout, state: dict, config: MiningConfig, size_px: int = 640) -> np.ndarray:
     """One ``(H, W, 3)`` uint8 frame of ``state`` (the env's snapshot dict) on ``layout``."""
-    dpi = 100
-    fig = Figure(figsize=(size_px * 1.3 / dpi, size_px / dpi), dpi=dpi)
-    canvas = FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.04, 0.05, 0.68, 0.86))
-    ax.set_xlim(0, config.map_size)
-    ax.set_ylim(0, config.map_size)
-    ax.set_aspect("equal")
-    ax.set_facecolor("#f4efe6")
-    ax.tick_params(labelsize=7)
-
-    for (x, y), ore_type, radius, stage in zip(layout.ore_positions, layout.ore_types, layout.ore_radii,
-                                               state["stages"]):
-        colour = ORE_COLOURS[ore_type]
-        ax.add_patch(Circle((x, y), radius, facecolor=(*_rgb(colour), STAGE_ALPHA[stage]), edgecolor=colour,
-                            linewidth=1.2, linestyle="--" if stage == 0 else "-"))
-    for cls, (colour, marker) in enumerate(CLASS_STYLES):
-        pos = state["positions"][layout.agent_classes == cls]
-        ax.scatter(pos[:, 0], pos[:, 1], c=colour, marker=marker, s=36, edgecolors="black", linewidths=0.5,
-                   zorder=3)
-
-    phi = state["team_fitness"]
-    refined = int((state["stages"] == REFINED).sum())
-    ax.set_title(f"t = {state['t']} / {config.max_steps}    Phi = ({phi[0]:.2f}, {phi[1]:.2f})    "
-                 f"refined {refined} / {layout.n_ores}", fontsize=9)
-    fig.legend(handles=_legend_handles(), loc="center left", bbox_to_anchor=(0.74, 0.5), fontsize=8,
-               frameon=False)
-    canvas.draw()
-    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+    return FrameDrawer(layout, config, size_px).draw(state)
 
 
 def _rgb(hex_colour: str) -> tuple[float, float, float]:
@@ -72,11 +88,14 @@ class Renderer:
 
     def __init__(self, config: MiningConfig, human: bool = False, fps: int = 10):
         self.config, self.human, self.fps = config, human, fps
+        self._drawer: FrameDrawer | None = None
         self._window = None
         self._clock = None
 
     def render(self, layout: Layout, state: dict) -> np.ndarray | None:
-        frame = draw_frame(layout, state, self.config)
+        if self._drawer is None or self._drawer.layout is not layout:  # a new layout at each randomized reset
+            self._drawer = FrameDrawer(layout, self.config)
+        frame = self._drawer.draw(state)
         if not self.human:
             return frame
         self._show(frame)
