@@ -34,8 +34,9 @@ Stability of the latent
     consecutive latent spaces stay close.
 
 Architecture and training [A] (the paper takes "parameters from [7]", AURORA, whose networks are sized for
-that paper's own sensory inputs; here the input is a vector of 230): an MLP ``230 -> 128 -> 32 -> 2 -> 32 -> 128 -> 230``, ReLU, mean squared
-reconstruction error, Adam ``lr = 1e-3``, minibatches of 256 summaries drawn uniformly from the buffer.
+that paper's own sensory inputs; here the input is a vector of 230): an MLP
+``230 -> 128 -> 32 -> 2 -> 32 -> 128 -> 230``, ReLU, mean squared reconstruction error, Adam ``lr = 1e-3``,
+minibatches of 256 summaries drawn uniformly from the buffer.
 
 Randomness: the initial weights come from ``seed`` (drawn inside ``torch.random.fork_rng``, so the global RNG
 is left alone); minibatches from the ``torch.Generator`` passed to :meth:`retrain`.
