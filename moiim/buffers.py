@@ -110,7 +110,7 @@ class TrajectoryBuffer:
         slots = (self._next + (n - keep) + torch.arange(keep)) % self.capacity
         slots = slots.to(self.device)
         for name, value in batch.items():
-            self._data[name][slots] = value[n - keep:].to(self._data[name])
+            self._data[name][slots] = value[n - keep:].detach().to(self._data[name])
         self._next = (self._next + n) % self.capacity
         self._size = min(self._size + n, self.capacity)
 

@@ -99,6 +99,13 @@ def test_one_add_larger_than_the_capacity_keeps_its_tail():
     assert stored_ids(buffer) == [6, 7, 8]
 
 
+def test_stored_data_carry_no_autograd_graph():
+    buffer = TrajectoryBuffer(capacity=2, horizon=3)
+    obs, actions, next_obs, utility = (x.float().requires_grad_() for x in coded([0], 3))
+    buffer.add(obs, actions, next_obs, utility)
+    assert not any(x.requires_grad for x in buffer.sample(4, torch.Generator()))
+
+
 def test_same_generator_seed_same_minibatches():
     buffer = TrajectoryBuffer(capacity=8, horizon=4)
     buffer.add(*coded(range(8), 4))
