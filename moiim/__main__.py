@@ -1,0 +1,51 @@
+"""Command line: ``python -m moiim train --preset paper-c3 --seed 0 --frames 1.5e6 --out runs/x [--resume]``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from moiim.config import PRESETS, make_train_config
+from moiim.train import load_config, train
+
+
+def _frames(text: str) -> int:
+    value = float(text)
+    if not value.is_integer() or value < 1:
+        raise argparse.ArgumentTypeError(f"--frames {text!r}: expected a positive whole number such as 1.5e6")
+    return int(value)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m moiim", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("train", help="train MOI-IM and write a run directory")
+    run.add_argument("--preset", choices=sorted(PRESETS), default="paper-c3")
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--frames", type=_frames, default=None, help="total environment steps (default: the preset's)")
+    run.add_argument("--device", default=None, help="torch device (default: the preset's, cpu)")
+    run.add_argument("--out", type=Path, required=True, help="run directory")
+    run.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+
+    if args.resume and (args.out / "config.json").exists():
+        config = load_config(args.out)
+    else:
+        overrides = {"seed": args.seed}
+        if args.frames is not None:
+            overrides["total_frames"] = args.frames
+        if args.device is not None:
+            overrides["device"] = args.device
+        config = make_train_config(args.preset, **overrides)
+    metrics = train(config, args.out, resume=args.resume, progress=not args.quiet)
+    last = metrics.iloc[-1]
+    print(f"{args.out}: {int(last['generation'])} generations, {int(last['frames'])} frames, "
+          f"best refined {100 * metrics['best_refined_fraction'].max():.1f} %, hypervolume {last['hypervolume']:.3f}, "
+          f"{last['wall_seconds']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""Team evaluation: every team plays one episode on the batched engine, all teams in one batch (alg. 3, line 3).
+
+A team's agents play the run's fixed layout: the ores, the start positions and the observation radii of its
+slots come from the layout, the classes from the team (compositions differ between teams, SPEC 3). Every agent
+has its own weights: the ``B * S`` flat vectors of a batch of teams become one ``PolicyStack``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+
+from mining_env.config import Layout, MiningConfig, fitness_bounds, normalise_fitness
+from mining_env.engine import BatchedMiningEngine, Rollout, rollout
+from moiim.policy import PolicyStack
+
+
+@dataclasses.dataclass(frozen=True)
+class Evaluation:
+    """The outcome of one episode per team, in numpy (trajectories stay tensors, for the buffers)."""
+
+    phi: np.ndarray
+    """``(B, 2)`` team fitness ``Phi``."""
+    phi_normalised: np.ndarray
+    """``(B, 2)`` ``Phi`` over the layout's bounds (SPEC 1.6), in ``[0, 1]``."""
+    refined_fraction: np.ndarray
+    """``(B,)`` fraction of the ores the team refined."""
+    class_credits: np.ndarray
+    """``(B, 3)`` ore value credited to each class (the ``f_i`` of the ``mu`` update)."""
+    frames: int
+    """Environment steps taken (``B * T``)."""
+    rollout: Rollout
+    """The engine's rollout, with the per-agent trajectories when recorded."""
+
+
+class TeamEvaluator:
+    """Plays batches of teams on one fixed layout; engines are kept per batch size and re-laid per call."""
+
+    def __init__(self, config: MiningConfig, layout: Layout, device: str | torch.device = "cpu",
+                 dtype: torch.dtype = torch.float32):
+        self.config, self.layout, self.device, self.dtype = config, layout, torch.device(device), dtype
+        self.bounds = fitness_bounds(layout, config)
+        self._engines: dict[int, BatchedMiningEngine] = {}
+
+    def _layouts(self, classes: np.ndarray) -> list[Layout]:
+        if classes.ndim != 2 or classes.shape[1] != self.layout.n_agents:
+            raise ValueError(f"classes has shape {classes.shape}; expected (B, {self.layout.n_agents}), one class "
+                             "per slot of the layout")
+        return [dataclasses.replace(self.layout, agent_classes=row) for row in classes]
+
+    def evaluate(self, classes: np.ndarray, vectors: torch.Tensor, record: bool = False) -> Evaluation:
+        """Play ``B`` teams: ``classes (B, S)`` the class of each slot, ``vectors (B * S, D)`` the flat weights of
+        each slot's policy, team-major (team 0's slots first)."""
+        classes = np.asarray(classes, dtype=np.int64)
+        layouts = self._layouts(classes)
+        batch = len(layouts)
+        if vectors.shape[0] != batch * self.layout.n_agents:
+            raise ValueError(f"vectors has {vectors.shape[0]} rows; expected B * S = {batch * self.layout.n_agents}")
+        engine = self._engines.get(batch)
+        if engine is None:
+            engine = self._engines[batch] = BatchedMiningEngine(self.config, layouts, device=self.device,
+                                                                dtype=self.dtype)
+        else:
+            engine.set_layouts(layouts)
+        stack = PolicyStack.from_vectors(vectors.to(self.device, self.dtype))
+        result = rollout(engine, stack.act_teams, record=record)
+        phi = result.team_fitness.double().cpu().numpy()
+        return Evaluation(phi=phi, phi_normalised=normalise_fitness(phi, self.bounds),
+                          refined_fraction=result.refined_fraction.double().cpu().numpy(),
+                          class_credits=result.class_credits.double().cpu().numpy(),
+                          frames=result.frames, rollout=result)

@@ -1,0 +1,200 @@
+"""One island of MOI-IM: an agent class's buffer, behaviour space, archives, NS-ES and DDPG (alg. 4).
+
+An island lives through *periods* (alg. 2's outer iterations, ``TrainConfig.migration_period`` generations):
+
+* :meth:`Island.retrain` (alg. 4, line 2): retrain the autoencoder on the buffer and re-project both archives
+  into the new latent space; :meth:`Island.draw_parent` (line 3): draw the policy the ES starts from with the
+  sampling strategy ``chi``;
+* :meth:`Island.es_step` and :meth:`Island.ddpg_steps`, once per mainland generation (lines 4-6, in lock step
+  with the mainland);
+* :meth:`Island.end_period` (line 7): the ES result ``theta^n`` and the DDPG actor ``theta^pg`` are registered
+  and enter both archives.
+
+Behaviours. A policy is described by the trajectory of its last mainland episode (its latest, for a policy that
+played in several), kept as the autoencoder's fixed-size summary; every member of either archive has one, so
+re-projecting an archive after a retrain needs no new rollout. A policy made on the island is described by
+one episode in the team its ES parent last played in (SPEC 3), and those frames count.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from mining_env.config import MiningConfig
+from moiim.archives import EliteArchive, NoveltyArchive
+from moiim.autoencoder import BehaviourAutoencoder
+from moiim.buffers import TrajectoryBuffer
+from moiim.config import TrainConfig
+from moiim.ddpg import DDPGLearner
+from moiim.evaluation import TeamEvaluator
+from moiim.novelty_es import es_step
+from moiim.registry import PolicyRegistry
+from moiim.sampling import sample_parent
+from moiim.teams import Teams
+
+
+class Island:
+    """The island of class ``cls`` (0 rover, 1 excavator, 2 refiner)."""
+
+    def __init__(self, cls: int, config: TrainConfig, env_config: MiningConfig, device: torch.device):
+        self.cls, self.config = cls, config
+        self.utility_weights = env_config.utility_weights[cls]
+        seed = 1000 * config.seed + cls  # one stream per island and run
+        self.buffer = TrajectoryBuffer(config.buffer_capacity, env_config.max_steps, device=device)
+        self.autoencoder = BehaviourAutoencoder(config.autoencoder, seed=seed, device=device)
+        self.ddpg = DDPGLearner(config.ddpg, seed=seed, device=device)
+        latent = config.autoencoder.latent_dim
+        self.elite = EliteArchive(cls, latent)
+        self.novelty = NoveltyArchive(latent)
+        self._summary_rows: dict[int, int] = {}
+        self._summaries = torch.zeros(0, device=device)
+        self._uncatalogued: list[int] = []  # observed before the first retrain: not yet in the novelty archive
+        # The team each elite-archive member last played in: (classes (S,), flat weights (S, D), its slot).
+        self._teams: dict[int, tuple[np.ndarray, torch.Tensor, int]] = {}
+        # The search of the current period: the ES vector, its parent, and the parent's team.
+        self.es_theta: torch.Tensor | None = None
+        self.es_parent = -1
+        self.es_team: tuple[np.ndarray, torch.Tensor, int] | None = None
+        self.last_ddpg_id = -1
+        self.stats: dict[str, float] = {}
+
+    # -- behaviours --------------------------------------------------------------------------------------------
+    def observe(self, ids: np.ndarray, next_obs: torch.Tensor, actions: torch.Tensor) -> None:
+        """Keep the behaviour summaries of policies ``ids`` from their trajectories ``(n, T, 20)``, ``(n, T, 3)``."""
+        summaries = self.autoencoder.summarize(next_obs, actions)
+        if self._summaries.numel() == 0:
+            self._summaries = torch.zeros(0, summaries.shape[1], device=summaries.device)
+        new = [int(i) for i in ids if int(i) not in self._summary_rows]
+        for i in new:
+            self._summary_rows[i] = len(self._summary_rows)
+        self._uncatalogued += new
+        if new:
+            self._summaries = torch.cat([self._summaries, summaries.new_zeros(len(new), summaries.shape[1])])
+        rows = torch.tensor([self._summary_rows[int(i)] for i in ids], device=summaries.device)
+        self._summaries[rows] = summaries
+
+    def describe(self, ids: np.ndarray) -> torch.Tensor:
+        """Behaviour descriptors of observed policies, in the current latent space."""
+        rows = torch.tensor([self._summary_rows[int(i)] for i in ids], dtype=torch.int64,
+                            device=self._summaries.device)
+        return self.autoencoder.encode_summaries(self._summaries[rows])
+
+    def catalogue(self) -> None:
+        """Every observed policy enters the novelty archive ``A^N`` (once the behaviour space exists)."""
+        if self.autoencoder.fitted and self._uncatalogued:
+            self.novelty.add(np.array(self._uncatalogued, dtype=np.int64), self.describe)
+            self._uncatalogued = []
+
+    # -- a period --------------------------------------------------------------------------------------------
+    def retrain(self, generator: torch.Generator) -> None:
+        """Alg. 4, line 2: retrain the autoencoder on the buffer, re-project both archives."""
+        stats = self.autoencoder.retrain(self.buffer, self.config.ae_train_steps, generator)
+        self.stats["ae_loss"] = stats.loss_after
+        if len(self.elite):
+            self.elite.reproject(self.describe)
+        if len(self.novelty):
+            self.novelty.reproject(self.describe)
+        self.catalogue()
+
+    def draw_parent(self, registry: PolicyRegistry, target: np.ndarray, rng: np.random.Generator) -> None:
+        """Alg. 4, line 3: the ES of this period starts from a policy drawn by ``chi`` (``target``: ``Z``)."""
+        self.es_parent = sample_parent(self.elite, self.config.sampling, rng, self.utility_weights, target)
+        self.es_theta = registry.vectors([self.es_parent])[0]
+        self.es_team = self._teams[self.es_parent]
+
+    def _play_in_es_team(self, vectors: torch.Tensor, evaluator: TeamEvaluator
+                         ) -> tuple[torch.Tensor, torch.Tensor, int]:
+        """Roll ``vectors`` out in the ES parent's slot of its team: their trajectories ``next_obs``, ``actions``
+        and the frames used."""
+        classes, team, slot = self.es_team
+        batch = team.unsqueeze(0).repeat(len(vectors), 1, 1)
+        batch[:, slot] = vectors.to(batch.dtype)
+        result = evaluator.evaluate(np.tile(classes, (len(vectors), 1)), batch.flatten(0, 1), record=True).rollout
+        return result.next_obs[:, :, slot], result.actions[:, :, slot], result.frames
+
+    def es_step(self, evaluator: TeamEvaluator, generator: torch.Generator) -> int:
+        """Alg. 4, line 5: one NS-ES step of the period's search; returns the frames it used."""
+        def describe(vectors: torch.Tensor) -> tuple[torch.Tensor, int]:
+            next_obs, actions, frames = self._play_in_es_team(vectors, evaluator)
+            return self.autoencoder.encode(next_obs, actions), frames
+
+        archive = torch.as_tensor(self.novelty.descriptors, dtype=torch.float32)
+        self.es_theta, stats = es_step(self.es_theta, describe, archive, generator, self.config.es)
+        self.stats["es_novelty"] = stats.mean_novelty
+        return stats.frames
+
+    def ddpg_steps(self, generator: torch.Generator) -> None:
+        """Alg. 4, line 6: DDPG updates on the buffer, with the class utility as reward."""
+        _, stats = self.ddpg.train(self.buffer, self.config.ddpg_steps_per_generation, generator)
+        self.stats.update(critic_loss=stats.critic_loss, actor_loss=stats.actor_loss)
+
+    def end_period(self, registry: PolicyRegistry, evaluator: TeamEvaluator, generation: int) -> tuple[np.ndarray, int]:
+        """Alg. 4, line 7: register ``theta^n`` and ``theta^pg``, describe them in the ES team, add them to both
+        archives. Returns their ids and the frames used."""
+        es_id = registry.add(self.es_theta, self.cls, "es", generation, [[self.es_parent]])
+        ddpg_parents = [[self.last_ddpg_id]] if self.last_ddpg_id >= 0 else [[]]
+        ddpg_id = registry.add(self.ddpg.actor_vector(), self.cls, "ddpg", generation, ddpg_parents)
+        self.last_ddpg_id = int(ddpg_id[0])
+        ids = np.concatenate([es_id, ddpg_id])
+        next_obs, actions, frames = self._play_in_es_team(registry.vectors(ids), evaluator)
+        self.observe(ids, next_obs, actions)
+        for pid in ids:
+            self._teams[int(pid)] = self.es_team
+        self.elite.add(ids, self.describe)
+        self.novelty.add(ids, self.describe)
+        return ids, frames
+
+    def archive_elites(self, registry: PolicyRegistry, elites: Teams, phi: np.ndarray, on_front: np.ndarray) -> None:
+        """Alg. 3, line 13: the elite archive becomes this class's policies of the mainland's elite teams; each
+        member's team is the first elite team it plays in."""
+        self.elite.refresh(elites, phi, on_front, self.describe)
+        self._teams = {}
+        for team_ids, classes in zip(elites.ids, elites.classes):
+            slots = np.flatnonzero(classes == self.cls)
+            fresh = [s for s in slots if int(team_ids[s]) not in self._teams]
+            if fresh:
+                vectors = registry.vectors(team_ids)
+                for s in fresh:
+                    self._teams[int(team_ids[s])] = (classes, vectors, int(s))
+
+    # -- checkpoints -------------------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        team_ids = sorted(self._teams)
+        rows = sorted(self._summary_rows, key=self._summary_rows.get)
+        return {
+            "buffer": self.buffer.state_dict(), "autoencoder": self.autoencoder.state_dict(),
+            "ddpg": self.ddpg.state_dict(), "elite": self.elite.state_dict(), "novelty": self.novelty.state_dict(),
+            "summary_ids": torch.tensor(rows, dtype=torch.int64), "summaries": self._summaries.clone(),
+            "uncatalogued": torch.tensor(self._uncatalogued, dtype=torch.int64),
+            "team_ids": torch.tensor(team_ids, dtype=torch.int64),
+            "teams": [_team_state(self._teams[i]) for i in team_ids],
+            "es_theta": self.es_theta, "es_parent": self.es_parent,
+            "es_team": None if self.es_team is None else _team_state(self.es_team),
+            "last_ddpg_id": self.last_ddpg_id, "stats": dict(self.stats),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.buffer.load_state_dict(state["buffer"])
+        self.autoencoder.load_state_dict(state["autoencoder"])
+        self.ddpg.load_state_dict(state["ddpg"])
+        self.elite = EliteArchive.from_state_dict(state["elite"])
+        self.novelty = NoveltyArchive.from_state_dict(state["novelty"])
+        self._summary_rows = {int(i): row for row, i in enumerate(state["summary_ids"].tolist())}
+        self._summaries = state["summaries"].clone()
+        self._uncatalogued = state["uncatalogued"].tolist()
+        self._teams = {int(i): _team_from_state(t) for i, t in zip(state["team_ids"].tolist(), state["teams"])}
+        self.es_theta, self.es_parent = state["es_theta"], int(state["es_parent"])
+        self.es_team = None if state["es_team"] is None else _team_from_state(state["es_team"])
+        self.last_ddpg_id, self.stats = int(state["last_ddpg_id"]), dict(state["stats"])
+
+
+def _team_state(team: tuple[np.ndarray, torch.Tensor, int]) -> dict[str, Any]:
+    classes, vectors, slot = team
+    return {"classes": torch.from_numpy(np.array(classes)), "vectors": vectors, "slot": slot}
+
+
+def _team_from_state(state: dict[str, Any]) -> tuple[np.ndarray, torch.Tensor, int]:
+    return state["classes"].numpy().copy(), state["vectors"], int(state["slot"])

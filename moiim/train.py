@@ -1,0 +1,308 @@
+"""MOI-IM's training loop (paper alg. 2), on the batched engine, with checkpoints and resume.
+
+Read :func:`train` top to bottom: it is alg. 2. One run is:
+
+    generation 0      alg. 2 lines 1-7: random pools, teams from mu, one mainland generation fills the buffers;
+                      its elites enter the archives (alg. 3 line 13) and every island begins a period (alg. 4 l. 2-3)
+    every generation  alg. 2 lines 10-11: a mainland generation (alg. 3) and, in lock step, each island's
+                      NS-ES and DDPG steps (alg. 4 lines 4-6)
+    every period end  alg. 3 line 13 and alg. 4 line 7: elites and island products enter the archives;
+                      alg. 2 line 12: the mu update; lines 13-14: migration; then each island begins its next period
+
+Every environment step anywhere (mainland episodes, ES rollouts, the episodes that describe island products) is
+counted as a frame. Randomness: one ``numpy.random.Generator`` for the bookkeeping (mainland, sampling, teams)
+and one ``torch.Generator`` for ES noise and minibatches, both seeded by ``TrainConfig.seed`` and checkpointed,
+so that a resumed run continues exactly as if it had never stopped.
+
+The run directory holds ``config.json``, ``metrics.csv`` (a row per generation), ``pareto_front.csv`` and
+``pareto_teams.pt`` (the final population's non-dominated teams and their weights), ``lineage.csv`` (every policy
+and its parents), ``checkpoint.pt`` and ``training.png``. All are written atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+from tqdm import tqdm
+
+from leaderboard.metrics import hypervolume, pareto_front
+from mining_env.config import CLASS_NAMES, N_CLASSES, layout_for_seed
+from moiim.composition import softmax, update_weights
+from moiim.config import TrainConfig
+from moiim.evaluation import Evaluation, TeamEvaluator
+from moiim.island import Island
+from moiim.mainland import next_generation
+from moiim.migration import migrate
+from moiim.policy import n_parameters, random_vectors
+from moiim.registry import PolicyRegistry
+from moiim.storage import load_checkpoint, save_checkpoint, write_bytes_atomic, write_csv_atomic, write_json_atomic
+from moiim.teams import Teams, sample_teams
+
+CHECKPOINT = "checkpoint.pt"
+
+
+class MOIIM:
+    """The state of a MOI-IM run and the steps of alg. 2 that change it."""
+
+    def __init__(self, config: TrainConfig):
+        self.config = config
+        self.env_config = config.env_config()
+        self.layout = layout_for_seed(self.env_config)
+        device = torch.device(config.device)
+        self.evaluator = TeamEvaluator(self.env_config, self.layout, device)
+        self.rng = np.random.default_rng(config.seed)
+        self.generator = torch.Generator().manual_seed(config.seed)
+        self.registry = PolicyRegistry(n_parameters())
+        self.islands = [Island(c, config, self.env_config, device) for c in range(N_CLASSES)]
+        self.target = np.asarray(config.target_tradeoff)  # Z, in normalised Phi like the archives' records
+        self.w = np.zeros(N_CLASSES)  # mu = softmax(w): uniform at the start
+        self.generation = 0
+        self.frames = 0
+        self.wall_seconds = 0.0
+        self.period_credits = np.zeros(N_CLASSES)
+        self.metrics: list[dict[str, Any]] = []
+        self.teams: Teams | None = None
+        self.evaluated_teams: Teams | None = None
+        self.last: Evaluation | None = None
+        self._held: set[int] = set()  # ids whose weights the registry still stores
+
+    # -- alg. 2, lines 1-7 ---------------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Random pools per class, teams drawn with ``mu``, one mainland generation, then archives and islands."""
+        size = self.config.population_size * self.layout.n_agents
+        pool = -(-size // N_CLASSES)  # enough policies per class to fill every slot of every team [A]
+        pools = [self.registry.add(random_vectors(pool, self.generator), c, "init", 0) for c in range(N_CLASSES)]
+        self.teams = sample_teams(self.config.population_size, self.layout.n_agents, softmax(self.w), pools,
+                                  self.rng)
+        self._release_unused()
+        generation = self.mainland_generation()
+        for island in self.islands:
+            island.retrain(self.generator)
+        self.archive_elites(generation)
+        for island in self.islands:
+            island.draw_parent(self.registry, self.target, self.rng)
+
+    # -- alg. 3 ----------------------------------------------------------------------------------------------------
+    def mainland_generation(self):
+        """Evaluate every team on one episode, feed the buffers, and evolve the population (alg. 3, l. 2-12)."""
+        teams = self.teams
+        evaluation = self.evaluator.evaluate(teams.classes, self.registry.vectors(teams.ids.reshape(-1)),
+                                             record=True)
+        self.frames += evaluation.frames
+        self.last = evaluation
+        self.registry.record_evaluations(teams, evaluation.phi_normalised)
+        self.period_credits += evaluation.class_credits.sum(axis=0)
+        self._feed_islands(teams, evaluation)
+        generation = next_generation(teams, evaluation.phi, self.registry, self.rng, self.generation,
+                                     self.config.n_elites, self.config.mutation_prob, self.config.mutation_fraction,
+                                     self.config.mutation_std_scale)
+        self.evaluated_teams, self.teams = teams, generation.teams
+        self.generation += 1
+        self._release_unused()
+        return generation
+
+    def _feed_islands(self, teams: Teams, evaluation: Evaluation) -> None:
+        """Every mainland transition to its class's buffer; every policy's behaviour to its island."""
+        r = evaluation.rollout
+        classes = torch.tensor(teams.classes)
+        for island in self.islands:
+            island.buffer.add_rollout(r.obs, r.actions, r.next_obs, r.utility, classes, island.cls)
+            team, slot = np.nonzero(teams.classes == island.cls)
+            ids, first = np.unique(teams.ids[team, slot], return_index=True)
+            island.observe(ids, r.next_obs[team[first], :, slot[first]], r.actions[team[first], :, slot[first]])
+            island.catalogue()
+
+    def archive_elites(self, generation) -> None:
+        """Alg. 3, line 13: the elite teams' policies become the elite archives (with normalised Phi)."""
+        elites = generation.elites
+        for island in self.islands:
+            island.archive_elites(self.registry, self.evaluated_teams[elites],
+                                  self.last.phi_normalised[elites], generation.rank[elites] == 0)
+
+    # -- alg. 4, lines 4-6, in lock step ------------------------------------------------------------------------
+    def island_steps(self) -> None:
+        for island in self.islands:
+            for _ in range(self.config.es_steps_per_generation):
+                self.frames += island.es_step(self.evaluator, self.generator)
+            island.ddpg_steps(self.generator)
+
+    # -- the end of a period ------------------------------------------------------------------------------------
+    def end_period(self, generation) -> None:
+        """Archives (alg. 3 l. 13, alg. 4 l. 7), the mu update (alg. 2 l. 12), migration (l. 13-14), and each
+        island's next period (alg. 4 l. 2-3)."""
+        self.archive_elites(generation)
+        for island in self.islands:
+            _, frames = island.end_period(self.registry, self.evaluator, self.generation)
+            self.frames += frames
+        self.w = update_weights(self.w, self.period_credits, self.config.mu_learning_rate, self.config.mu_entropy)
+        self.period_credits = np.zeros(N_CLASSES)
+        self.teams = migrate(self.teams, self.config.n_elites, [island.elite.ids for island in self.islands],
+                             softmax(self.w), self.rng)
+        self._release_unused()
+        for island in self.islands:
+            island.retrain(self.generator)
+            island.draw_parent(self.registry, self.target, self.rng)
+
+    def _release_unused(self) -> None:
+        """Free the weights of policies that are neither in a team nor in an elite archive (the novelty archive
+        keeps behaviours, not weights), so that memory stays bounded over millions of frames."""
+        live = set(self.teams.ids.reshape(-1).tolist())
+        if self.evaluated_teams is not None:  # kept until the next generation, for the Pareto-front output
+            live.update(self.evaluated_teams.ids.reshape(-1).tolist())
+        for island in self.islands:
+            live.update(island.elite.ids.tolist())
+        self._held.update(range(max(self._held, default=-1) + 1, len(self.registry)))
+        dead = self._held - live
+        self.registry.release(sorted(dead))
+        self._held -= dead
+
+    # -- reporting -----------------------------------------------------------------------------------------------
+    def metrics_row(self) -> dict[str, Any]:
+        ev = self.last
+        best = int(np.argmax(ev.refined_fraction))
+        row: dict[str, Any] = {
+            "generation": self.generation, "frames": self.frames, "wall_seconds": round(self.wall_seconds, 3),
+            "best_refined_fraction": float(ev.refined_fraction[best]),
+            "mean_refined_fraction": float(ev.refined_fraction.mean()),
+            "hypervolume": hypervolume(ev.phi_normalised),
+            "best_phi0_normalised": float(ev.phi_normalised[:, 0].max()),
+            "best_phi1_normalised": float(ev.phi_normalised[:, 1].max()),
+        }
+        mu = softmax(self.w)
+        for c, name in enumerate(CLASS_NAMES):
+            island = self.islands[c]
+            row[f"mu_{name}"] = float(mu[c])
+            row[f"elite_archive_{name}"] = len(island.elite)
+            row[f"novelty_archive_{name}"] = len(island.novelty)
+            for key in ("ae_loss", "es_novelty", "critic_loss", "actor_loss"):
+                row[f"{key}_{name}"] = island.stats.get(key, float("nan"))
+        return row
+
+    def pareto_front(self) -> tuple[pd.DataFrame, dict[str, torch.Tensor]]:
+        """The last evaluated population's non-dominated teams: a table, and their classes and weights."""
+        ev, teams = self.last, self.evaluated_teams
+        front = pareto_front(ev.phi_normalised)
+        on_front = [int(np.flatnonzero((ev.phi_normalised == point).all(axis=1))[0]) for point in front]
+        table = pd.DataFrame({
+            "team": on_front, "phi0": ev.phi[on_front, 0], "phi1": ev.phi[on_front, 1],
+            "phi0_norm": ev.phi_normalised[on_front, 0], "phi1_norm": ev.phi_normalised[on_front, 1],
+            "refined_fraction": ev.refined_fraction[on_front],
+            **{f"n_{name}": teams.composition()[on_front, c] for c, name in enumerate(CLASS_NAMES)},
+        })
+        weights = {"classes": torch.from_numpy(teams.classes[on_front].copy()),
+                   "ids": torch.from_numpy(teams.ids[on_front].copy()),
+                   "vectors": self.registry.vectors(teams.ids[on_front].reshape(-1)).reshape(
+                       len(on_front), teams.team_size, -1)}
+        return table, weights
+
+    # -- checkpoints ---------------------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "config": self.config.to_dict(), "generation": self.generation, "frames": self.frames,
+            "wall_seconds": self.wall_seconds, "w": torch.from_numpy(self.w.copy()),
+            "period_credits": torch.from_numpy(self.period_credits.copy()),
+            "rng": self.rng.bit_generator.state, "generator": self.generator.get_state(),
+            "registry": self.registry.state_dict(), "held": torch.tensor(sorted(self._held), dtype=torch.int64),
+            "islands": [island.state_dict() for island in self.islands],
+            "teams": {"ids": torch.from_numpy(self.teams.ids.copy()),
+                      "classes": torch.from_numpy(self.teams.classes.copy())},
+            "evaluated_teams": {"ids": torch.from_numpy(self.evaluated_teams.ids.copy()),
+                                "classes": torch.from_numpy(self.evaluated_teams.classes.copy())},
+            "metrics": self.metrics,
+        }
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> "MOIIM":
+        run = cls(TrainConfig.from_dict(state["config"]))
+        run.generation, run.frames, run.wall_seconds = state["generation"], state["frames"], state["wall_seconds"]
+        run.w, run.period_credits = state["w"].numpy().copy(), state["period_credits"].numpy().copy()
+        run.rng.bit_generator.state = state["rng"]
+        run.generator.set_state(state["generator"])
+        run.registry = PolicyRegistry.from_state_dict(state["registry"])
+        run._held = set(state["held"].tolist())
+        for island, island_state in zip(run.islands, state["islands"]):
+            island.load_state_dict(island_state)
+        run.teams = Teams(state["teams"]["ids"].numpy(), state["teams"]["classes"].numpy())
+        run.evaluated_teams = Teams(state["evaluated_teams"]["ids"].numpy(),
+                                    state["evaluated_teams"]["classes"].numpy())
+        run.metrics = list(state["metrics"])
+        return run
+
+
+def _write_outputs(run: MOIIM, out: Path, final: bool) -> None:
+    write_csv_atomic(out / "metrics.csv", pd.DataFrame(run.metrics))
+    if final:
+        table, weights = run.pareto_front()
+        write_csv_atomic(out / "pareto_front.csv", table)
+        import io
+
+        buffer = io.BytesIO()
+        torch.save(weights, buffer)
+        write_bytes_atomic(out / "pareto_teams.pt", buffer.getvalue())
+        run.registry.write_lineage(out / "lineage.csv")
+
+
+def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: bool = True,
+          max_generations: int | None = None) -> pd.DataFrame:
+    """Run MOI-IM until ``config.total_frames`` frames, writing into ``out``; returns the metrics.
+
+    ``resume=True`` continues from ``out/checkpoint.pt`` (with the config stored there, which must equal
+    ``config``); ``max_generations`` stops early (after a checkpoint), as a kill would.
+    """
+    out = Path(out)
+    checkpoint = out / CHECKPOINT
+    if resume and checkpoint.exists():
+        state = load_checkpoint(checkpoint)
+        stored = TrainConfig.from_dict(state["config"])
+        if stored != config:
+            raise ValueError(f"--resume: {checkpoint} was written by another config; its config.json is the one "
+                             "to resume with")
+        run = MOIIM.from_state_dict(state)
+    else:
+        if (out / "metrics.csv").exists() and not resume:
+            raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+        out.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(out / "config.json", config.to_dict())
+        run = MOIIM(config)
+        started = time.perf_counter()
+        run.start()
+        run.wall_seconds += time.perf_counter() - started
+        run.metrics.append(run.metrics_row())
+
+    bar = tqdm(total=config.total_frames, initial=min(run.frames, config.total_frames), unit="frame",
+               unit_scale=True, disable=not progress, dynamic_ncols=True)
+    done = 0
+    while run.frames < config.total_frames and (max_generations is None or done < max_generations):
+        started, frames_before = time.perf_counter(), run.frames
+        generation = run.mainland_generation()                          # alg. 2 line 10, alg. 3
+        run.island_steps()                                              # alg. 2 line 11, alg. 4 lines 4-6
+        if run.generation % config.migration_period == 0:
+            run.end_period(generation)                                  # alg. 2 lines 12-14
+        run.wall_seconds += time.perf_counter() - started
+        run.metrics.append(run.metrics_row())
+        done += 1
+        row = run.metrics[-1]
+        bar.update(min(run.frames, config.total_frames) - min(frames_before, config.total_frames))
+        bar.set_postfix(gen=run.generation, best=f"{row['best_refined_fraction']:.2f}",
+                        hv=f"{row['hypervolume']:.3f}")
+        if run.generation % config.checkpoint_every == 0:
+            save_checkpoint(checkpoint, run.state_dict())
+        _write_outputs(run, out, final=False)
+    bar.close()
+    save_checkpoint(checkpoint, run.state_dict())
+    _write_outputs(run, out, final=run.last is not None)
+    if run.frames >= config.total_frames:
+        from leaderboard.figures import plot_run
+
+        plot_run(out)
+    return pd.DataFrame(run.metrics)
+
+
+def load_config(out: str | Path) -> TrainConfig:
+    return TrainConfig.from_dict(json.loads((Path(out) / "config.json").read_text()))
