@@ -127,7 +127,7 @@ class MiningVectorEnv(VectorEnv):
         if mode == AutoresetMode.NEXT_STEP:
             starting = self._autoreset
             if starting.any():
-                observations[starting] = self._reset_episodes(starting)[torch.as_tensor(starting)].cpu().numpy()
+                observations[starting] = self._reset_episodes(starting).cpu().numpy()[starting]
                 rewards[starting] = 0.0
                 truncations[starting] = False
                 infos["utility"][starting] = 0.0
@@ -138,7 +138,7 @@ class MiningVectorEnv(VectorEnv):
             infos["_final_obs"] = ended.copy()
             infos["final_info"] = {key: value for key, value in infos.items() if key.lstrip("_") in _END_KEYS}
             infos["_final_info"] = ended.copy()
-            observations[ended] = self._reset_episodes(ended)[torch.as_tensor(ended)].cpu().numpy()
+            observations[ended] = self._reset_episodes(ended).cpu().numpy()[ended]
         terminations = np.zeros(self.num_envs, dtype=bool)
         return observations, rewards, terminations, truncations, infos
 

@@ -6,13 +6,20 @@ class of each agent slot; every episode is also played by its own reference env.
 every step the float64 engine must match the reference on every observation, stage, utility, class credit,
 ``Phi``, reward and truncation flag to 1e-9.
 
-float32 engine: the same cases, with the float32 engine re-synchronised to the reference state before every
-step, so that the check is about one step's arithmetic (rounding does not compound over an episode): positions
-are coordinates <= 100 (float32 spacing <= 7.6e-6); a sensor is a sum of at most ~30 terms ``v / d <= 8`` with
-relative error ~1e-7 each and a position error of 1e-5 moves ``v / d`` by at most ``v / d^2 * 1e-5 <= 8e-5``.
-So observations must agree to ``atol = 2e-4`` (+ ``rtol = 1e-5``); utilities and ``Phi`` are sums of at most 16
-values <= 8 (``atol = 1e-4``); stages, truncation and the work/observation radius decisions must be equal:
-a decision flips only when a distance lies within ~1e-5 of a radius, which these fixed seeds do not produce.
+float32 engine, two ways on the same cases:
+
+* re-synchronised to the reference state before every step, so that the check is about one step's arithmetic:
+  coordinates are <= 100 (float32 spacing <= 7.6e-6); a sensor is a sum of at most ~30 terms ``v / d <= 8``
+  with relative error ~1e-7 each, and a position error of 1e-5 moves ``v / d`` by at most
+  ``v / d^2 * 1e-5 <= 8e-5``. So observations agree to ``atol = 2e-4`` (+ ``rtol = 1e-5``); utilities, credits
+  and ``Phi`` are sums of at most 16 values <= 8 (``atol = 1e-4``);
+* free-running for whole episodes, as learners use it: position rounding compounds over ``T <= 50`` steps
+  (<= 50 * 3.8e-6 ~ 2e-4 per coordinate), so observations agree to ``atol = 2e-3`` (8 / d^2 * 2e-4 at d = 1);
+  measured on these cases: at most 1.4e-4, and ``Phi`` to 5e-6.
+
+Stages and truncation must be equal in both: a work or radius decision flips only when a distance lies within
+~1e-4 of a radius, which these fixed seeds do not produce (a float32 engine can, rarely, take another discrete
+branch there; that is the nature of float32, and why parity is stated in float64).
 
 Random actions alone almost never advance a stage, so the actions are biased: every class drifts towards the
 first ore (in a per-episode order) at its own stage and works most of the time; coupling is drawn in 1..4 and
@@ -35,6 +42,7 @@ from mining_env.engine import BatchedMiningEngine
 N_OPTION_SETS, N_LAYOUTS, N_CHUNKS = 24, 10, 4
 F64_TOL = 1e-9
 F32_OBS_ATOL, F32_RTOL, F32_ATOL = 2e-4, 1e-5, 1e-4
+F32_FREE_OBS_ATOL = 2e-3
 
 
 def _option_sets() -> list:
@@ -104,7 +112,7 @@ def _sync(engine32: BatchedMiningEngine, snaps: list[dict]) -> None:
     engine32.positions.copy_(stack("positions"))
     engine32.stages.copy_(stack("stages"))
     engine32.class_credits.copy_(stack("class_credits"))
-    engine32.team_fitness = stack("team_fitness").to(engine32.dtype)
+    engine32.team_fitness = stack("team_fitness").to(engine32.device, engine32.dtype)
     engine32.t.copy_(torch.as_tensor([x["t"] for x in snaps]))
 
 
@@ -117,6 +125,7 @@ def _play(config, layouts, device: str, stats: dict, rng: np.random.Generator) -
     envs = [CooperativeMiningEnv(config, layout) for layout in layouts]
     engine = BatchedMiningEngine(config, layouts, device=device, dtype=torch.float64)
     engine32 = BatchedMiningEngine(config, layouts, device=device, dtype=torch.float32)
+    free32 = BatchedMiningEngine(config, layouts, device=device, dtype=torch.float32)
     ore_order = np.stack([rng.permutation(layouts[0].n_ores) for _ in layouts])
     for env in envs:
         env.reset(seed=0)
@@ -151,6 +160,12 @@ def _play(config, layouts, device: str, stats: dict, rng: np.random.Generator) -
         _check("float32 class_credits", engine32.class_credits, want["class_credits"], F32_ATOL, F32_RTOL)
         np.testing.assert_array_equal(engine32.stages.cpu().numpy(), want["stages"])
         np.testing.assert_array_equal(truncated32.cpu().numpy(), want_trunc)
+
+        obs_free = free32.step(step_actions)[0]
+        _check("free-running float32 observations", obs_free, want["observations"], F32_FREE_OBS_ATOL, F32_RTOL)
+        np.testing.assert_array_equal(free32.stages.cpu().numpy(), want["stages"])
+    _check("free-running float32 team_fitness", free32.team_fitness, want["team_fitness"], F32_ATOL, F32_RTOL)
+    _check("free-running float32 class_credits", free32.class_credits, want["class_credits"], F32_ATOL, F32_RTOL)
     final = want["stages"]
     stats["cases"] += len(layouts)
     stats["advances"] += int(final.sum())
