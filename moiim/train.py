@@ -71,6 +71,7 @@ class MOIIM:
         self.evaluated_teams: Teams | None = None
         self.last: Evaluation | None = None
         self._held: set[int] = set()  # ids whose weights the registry still stores
+        self._tracked = 0  # ids below this are accounted for in _held
 
     # -- alg. 2, lines 1-7 ---------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -157,7 +158,8 @@ class MOIIM:
             live.update(self.evaluated_teams.ids.reshape(-1).tolist())
         for island in self.islands:
             live.update(island.elite.ids.tolist())
-        self._held.update(range(max(self._held, default=-1) + 1, len(self.registry)))
+        self._held.update(range(self._tracked, len(self.registry)))
+        self._tracked = len(self.registry)
         dead = self._held - live
         self.registry.release(sorted(dead))
         self._held -= dead
@@ -226,6 +228,7 @@ class MOIIM:
         run.generator.set_state(state["generator"])
         run.registry = PolicyRegistry.from_state_dict(state["registry"])
         run._held = set(state["held"].tolist())
+        run._tracked = len(run.registry)
         for island, island_state in zip(run.islands, state["islands"]):
             island.load_state_dict(island_state)
         run.teams = Teams(state["teams"]["ids"].numpy(), state["teams"]["classes"].numpy())

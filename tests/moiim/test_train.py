@@ -1,0 +1,107 @@
+"""The MOI-IM loop on the real engine: seeded bit-identity, resume after a SIGKILL, the run directory."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from moiim.autoencoder import AutoencoderConfig
+from moiim.ddpg import DDPGConfig
+from moiim.novelty_es import ESConfig
+from moiim.storage import load_checkpoint, write_json_atomic
+from moiim.train import train
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = dict(population_size=4, n_elites=1, migration_period=2, buffer_capacity=64, ae_train_steps=5,
+            es=ESConfig(population=2), ddpg=DDPGConfig(batch_size=32), ddpg_steps_per_generation=2,
+            autoencoder=AutoencoderConfig(batch_size=32), checkpoint_every=1)
+FRAMES_PER_GENERATION = 4 * 50 + 3 * 2 * 50  # mainland + one ES step of Z = 2 on each island
+
+
+def tiny_config(**changes):
+    from moiim.config import TrainConfig
+
+    return TrainConfig(**{**TINY, "total_frames": 12 * FRAMES_PER_GENERATION, **changes})
+
+
+def comparable(metrics: pd.DataFrame) -> pd.DataFrame:
+    return metrics.drop(columns=["wall_seconds"])
+
+
+def test_same_seed_same_run_bit_for_bit(tmp_path):
+    a = train(tiny_config(total_frames=5 * FRAMES_PER_GENERATION), tmp_path / "a", progress=False)
+    b = train(tiny_config(total_frames=5 * FRAMES_PER_GENERATION), tmp_path / "b", progress=False)
+    pd.testing.assert_frame_equal(comparable(a), comparable(b))
+    pa, pb = (load_checkpoint(tmp_path / name / "checkpoint.pt") for name in "ab")
+    assert torch.equal(pa["registry"]["storage"], pb["registry"]["storage"])
+    assert (tmp_path / "a" / "lineage.csv").read_bytes() == (tmp_path / "b" / "lineage.csv").read_bytes()
+    c = train(tiny_config(total_frames=5 * FRAMES_PER_GENERATION, seed=1), tmp_path / "c", progress=False)
+    assert not torch.equal(pa["registry"]["storage"][:10],
+                           load_checkpoint(tmp_path / "c" / "checkpoint.pt")["registry"]["storage"][:10])
+    assert len(c) == len(a)
+
+
+def test_frames_count_every_environment_step(tmp_path):
+    metrics = train(tiny_config(total_frames=4 * FRAMES_PER_GENERATION), tmp_path, progress=False)
+    frames = metrics["frames"].to_numpy()
+    # Generation 0 is one mainland generation; then each generation adds the mainland and the ES rollouts, and
+    # every second one (a migration) also two describing episodes per island.
+    assert frames[0] == 4 * 50
+    steps = np.diff(frames)
+    migration = metrics["generation"].to_numpy()[1:] % 2 == 0
+    assert np.all(steps[~migration] == FRAMES_PER_GENERATION)
+    assert np.all(steps[migration] == FRAMES_PER_GENERATION + 3 * 2 * 50)
+
+
+def test_run_directory_holds_every_output(tmp_path):
+    train(tiny_config(total_frames=3 * FRAMES_PER_GENERATION), tmp_path, progress=False)
+    for name in ("config.json", "metrics.csv", "pareto_front.csv", "pareto_teams.pt", "lineage.csv",
+                 "checkpoint.pt", "training.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    lineage = pd.read_csv(tmp_path / "lineage.csv")
+    made = lineage[lineage["origin"] != "init"]
+    assert set(made["origin"]) >= {"es", "ddpg"} and made["parents"].notna().any()
+    teams = torch.load(tmp_path / "pareto_teams.pt", weights_only=True)
+    front = pd.read_csv(tmp_path / "pareto_front.csv")
+    assert teams["vectors"].shape[:2] == (len(front), 16)
+
+
+def test_refuses_to_overwrite_or_resume_another_config(tmp_path):
+    train(tiny_config(total_frames=2 * FRAMES_PER_GENERATION), tmp_path, progress=False)
+    with pytest.raises(FileExistsError):
+        train(tiny_config(total_frames=2 * FRAMES_PER_GENERATION), tmp_path, progress=False)
+    with pytest.raises(ValueError, match="another config"):
+        train(tiny_config(total_frames=2 * FRAMES_PER_GENERATION, seed=5), tmp_path, resume=True, progress=False)
+
+
+def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path):
+    config = tiny_config(total_frames=30 * FRAMES_PER_GENERATION)
+    reference = train(config, tmp_path / "reference", progress=False)
+
+    killed = tmp_path / "killed"
+    write_json_atomic(killed / "config.json", config.to_dict())
+    command = [sys.executable, "-m", "moiim", "train", "--out", str(killed), "--resume", "--quiet"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    process = subprocess.Popen(command, env=env, cwd=ROOT)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None:
+        if (killed / "metrics.csv").exists() and len(pd.read_csv(killed / "metrics.csv")) >= 4:
+            break
+        time.sleep(0.05)
+    assert process.poll() is None, "the run ended before it could be killed"
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    rows_at_kill = len(pd.read_csv(killed / "metrics.csv"))
+    assert 4 <= rows_at_kill < len(reference)
+
+    subprocess.run(command, env=env, cwd=ROOT, check=True, timeout=300)
+    resumed = pd.read_csv(killed / "metrics.csv")
+    pd.testing.assert_frame_equal(comparable(resumed), comparable(reference), check_dtype=False)
+    assert (killed / "lineage.csv").read_bytes() == (tmp_path / "reference" / "lineage.csv").read_bytes()
