@@ -15,8 +15,13 @@ utilities, class credits and ``Phi`` (float64: to 1e-9; float32: see ``tests/min
   The layout is the truth for the team and the ores: ``config``'s ``composition``/``n_iron``/``n_calcite`` and
   ``randomize_layout`` are not read here (the engine plays the layouts it is given; whoever wants fresh
   layouts draws them with :func:`~mining_env.config.sample_layout` and calls :meth:`set_layouts`).
-* State tensors, readable (do not write them): ``positions (B,S,2)``, ``stages (B,K)`` int64, ``t (B,)`` int64,
-  ``class_credits (B,3)``, ``team_fitness (B,2)`` (``Phi`` of the current state).
+* State tensors: ``positions (B,S,2)``, ``stages (B,K)`` int64, ``t (B,)`` int64, ``class_credits (B,3)``,
+  ``team_fitness (B,2)`` (``Phi`` of the current state). Read them freely; an in-place write (``copy_``) sets
+  the state. The layouts are readable too: ``ore_positions``, ``ore_types``, ``ore_values``, ``ore_radii``,
+  ``agent_classes``, ``agent_starts``, ``obs_radii``.
+* ``step`` raises ``ValueError`` on a wrong shape and, with ``check_actions=True`` (default), on NaN (one
+  reduction per step, and a host sync on a GPU: pass ``False`` there once the policy is trusted). Actions are
+  clipped to ``[-1, 1]``.
 * :meth:`reset` restarts all episodes or those of a boolean ``mask``; :meth:`step` never resets (after ``t``
   reaches ``max_steps`` it keeps counting, sparse rewards stay 0): the Gymnasium wrapper in
   :mod:`mining_env.vector_env` does the autoreset.
@@ -24,12 +29,17 @@ utilities, class credits and ``Phi`` (float64: to 1e-9; float32: see ``tests/min
   credits, frames, optionally per-agent trajectories). A batch of teams where every agent has its own weights is
   one ``moiim.policy.PolicyStack`` of ``B * S`` rows in team-major order: ``rollout(engine, stack.act_teams)``.
 
-How a step stays a fixed number of tensor operations: agents and ores are one list of ``O = S + K`` sensed
-objects per episode, so one ``(B, S, O)`` distance tensor serves the work radii, the observation radii and the
-sensors; each object's sensor bin (``4 * group + quadrant``) goes through one ``scatter_add``; the quadrant
-comes from sign tests, which give exactly the reference's ``atan2`` rule (see :func:`_quadrant`); stage
-advances and credits are a ``(3, S) x (S, K)`` count per episode. Everything that depends only on the layout is
-precomputed by :meth:`set_layouts`.
+How a step stays a fixed number of tensor operations (about 60, none a loop over episodes, agents or ores):
+agents and ores are one list of ``O = S + K`` sensed objects per episode, so one contiguous ``(B, S, O)``
+distance tensor serves the work radii, the observation radii and the sensors; each object's sensor bin
+(``4 * group + quadrant``) goes through one ``scatter_add``; the quadrant comes from the signs of the offset,
+which give exactly the reference's ``atan2`` rule (see :func:`_quadrant`); stage advances and credits are a
+``(3, S) x (S, K)`` count per episode. Radius tests on ``(B, S, O)`` tensors are float arithmetic
+(:func:`_within`), because bool compare-and-select kernels measured 4-30x slower than float ones on the CPU
+this was tuned on. Everything that depends only on the layouts is precomputed by :meth:`set_layouts`.
+``torch.compile`` of the step was measured and not adopted: it compiled (5-25 s per shape) but was no faster
+than this eager step at B >= 64, where the policies' weight streaming dominates anyway
+(``benchmarks/engine.py``).
 """
 
 from __future__ import annotations
@@ -301,7 +311,8 @@ class Rollout:
     frames: int
     """Env steps taken, ``B * T``."""
     obs: torch.Tensor | None = None
-    """``(B, T, S, 20)`` observation each agent acted on."""
+    """``(B, T, S, 20)`` observation each agent acted on (``obs`` and ``next_obs`` are two views of one
+    ``(B, T + 1, S, 20)`` buffer)."""
     actions: torch.Tensor | None = None
     """``(B, T, S, 3)`` the policy's actions (before the engine's clipping)."""
     next_obs: torch.Tensor | None = None
