@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+import torch
+
 from moiim.config import PRESETS, make_train_config
 from moiim.train import load_config, train
 
@@ -27,8 +29,13 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--device", default=None, help="torch device (default: the preset's, cpu)")
     run.add_argument("--out", type=Path, required=True, help="run directory")
     run.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    run.add_argument("--threads", type=int, default=1,
+                     help="torch threads (default 1: runs scale by running seeds side by side)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    if args.threads < 1:
+        parser.error(f"--threads {args.threads}: expected an integer >= 1")
+    torch.set_num_threads(args.threads)
 
     if args.resume and (args.out / "config.json").exists():
         config = load_config(args.out)

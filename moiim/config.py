@@ -173,10 +173,10 @@ class TrainConfig:
 PRESETS: dict[str, TrainConfig] = {
     "paper-c3": TrainConfig(env_preset="c3", total_frames=1_500_000),
     "paper-c4": TrainConfig(env_preset="c4", total_frames=1_500_000),
-    "demo": TrainConfig(env_preset="c3", total_frames=60_000, population_size=12, n_elites=3,
-                        migration_period=5, es=ESConfig(population=4), ae_train_steps=50, checkpoint_every=5),
+    "demo": TrainConfig(env_preset="c3", total_frames=250_000),
 }
-"""``paper-c3`` / ``paper-c4``: the paper's section 4.2 values where it gives them; ``demo``: a few minutes."""
+"""``paper-c3`` / ``paper-c4``: the paper's section 4.2 values where it gives them; ``demo``: ``paper-c3`` for 250 k frames, about
+two minutes on one core (``make demo``)."""
 
 
 def make_train_config(preset: str, **overrides: Any) -> TrainConfig:
