@@ -182,7 +182,8 @@ class BatchedMiningEngine:
         self._object_bins = torch.cat([4 * self.agent_classes, 12 + 4 * self.ore_types], dim=1)[:, None, :]
         # Observation radius per (sensing agent, object); -1 on the agent itself so that it never senses itself.
         radius = self.obs_radii[:, :, None].expand(-1, -1, s + k).clone()
-        radius[:, torch.arange(s), torch.arange(s)] = -1.0
+        diagonal = torch.arange(s, device=self.device)
+        radius[:, diagonal, diagonal] = -1.0
         self._sense_radius = radius
         self._agent_ones = torch.ones(self.batch_size, s, device=self.device, dtype=f)
         self._class_onehot = (self.agent_classes[:, None, :] == self._classes3[None, :, None]).to(f)  # (B,3,S)
