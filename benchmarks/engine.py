@@ -21,18 +21,23 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import os
 import statistics
 import subprocess
 import sys
 import time
 
-import numpy as np
-import torch
+# Idle OpenMP workers sleep instead of spinning: on a machine whose other core is busy, spinning workers make
+# the 2-thread run 10-100x slower than the 1-thread one. It must be set before torch starts OpenMP.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from mining_env import CooperativeMiningEnv
-from mining_env.config import make_config, sample_layout
-from mining_env.engine import BatchedMiningEngine, rollout
-from moiim.policy import PolicyStack, random_vectors, vector_to_actor
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from mining_env import CooperativeMiningEnv  # noqa: E402
+from mining_env.config import make_config, sample_layout  # noqa: E402
+from mining_env.engine import BatchedMiningEngine, rollout  # noqa: E402
+from moiim.policy import PolicyStack, random_vectors, vector_to_actor  # noqa: E402
 
 CONFIG = make_config("c3")
 MIN_SECONDS = 0.3
@@ -86,21 +91,19 @@ def _stack(batch: int, device: torch.device) -> PolicyStack:
     return PolicyStack.from_vectors(vectors.to(device))
 
 
-def engine_rates(batch: int, device: torch.device, repeats: int) -> tuple[float, float, float]:
-    """(b), (c), (d) at one batch size."""
+def engine_rates(batch: int, device: torch.device, repeats: int, which: str = "bcd") -> dict[str, float]:
+    """(b), (c) and/or (d) at one batch size, as ``{"b": rate, ...}``."""
     engine, stack = _engine(batch, device), _stack(batch, device)
-    frames = batch * CONFIG.max_steps
     actions = torch.rand(batch, CONFIG.n_agents, 3, generator=torch.Generator().manual_seed(0)).to(device) * 2 - 1
+    obs = torch.rand(batch * CONFIG.n_agents, 1, 20, device=device)
 
     def alone():
-        rollout(engine, lambda obs: actions)
+        rollout(engine, lambda _: actions)
         _sync(device)
 
     def with_policies():
         rollout(engine, stack.act_teams)
         _sync(device)
-
-    obs = torch.rand(batch * CONFIG.n_agents, 1, 20, device=device)
 
     @torch.no_grad()
     def floor():
@@ -110,8 +113,8 @@ def engine_rates(batch: int, device: torch.device, repeats: int) -> tuple[float,
                 x = torch.baddbmm(b, x, w)
         _sync(device)
 
-    return (_median_rate(alone, frames, repeats), _median_rate(with_policies, frames, repeats),
-            _median_rate(floor, frames, repeats))
+    runs = {"b": alone, "c": with_policies, "d": floor}
+    return {key: _median_rate(runs[key], batch * CONFIG.max_steps, repeats) for key in which}
 
 
 def _resident_mib(field: str) -> float:
@@ -139,7 +142,7 @@ def _peak_memory_child(batch: int, device: str) -> None:
 def _process_rate(args: tuple[int, int]) -> float:
     batch, repeats = args
     torch.set_num_threads(1)
-    return engine_rates(batch, torch.device("cpu"), repeats)[1]
+    return engine_rates(batch, torch.device("cpu"), repeats, "c")["c"]
 
 
 def main() -> None:
@@ -155,12 +158,13 @@ def main() -> None:
     device = torch.device(args.device)
     torch.set_num_threads(1)
     print(f"torch {torch.__version__}, device {device}, 1 thread, c3 (S = 16), T = {CONFIG.max_steps}, "
-          f"median of {args.repeats}; env steps/s (one team step = one env step)")
+          f"median of {args.repeats}; env steps/s (one team step = one env step); "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     a = reference_rate(args.repeats)
     print(f"(a) reference env, PettingZoo API, 16 actors called one by one: {a:,.0f}")
     print(f"{'B':>6} {'(b) engine':>12} {'(c) +policies':>14} {'(d) floor':>11} {'(c)/(a)':>8} {'(c)/(d)':>8}")
     for batch in args.batch_sizes:
-        b, c, d = engine_rates(batch, device, args.repeats)
+        b, c, d = engine_rates(batch, device, args.repeats).values()
         print(f"{batch:>6} {b:>12,.0f} {c:>14,.0f} {d:>11,.0f} {c / a:>7.1f}x {c / d:>8.2f}", flush=True)
 
     largest = max(args.batch_sizes)
@@ -173,14 +177,15 @@ def main() -> None:
 
     if device.type == "cpu":
         for batch in (64, largest):
-            one = engine_rates(batch, device, args.repeats)[1]
+            one = engine_rates(batch, device, args.repeats, "c")["c"]
             torch.set_num_threads(2)
-            two = engine_rates(batch, device, args.repeats)[1]
+            two = engine_rates(batch, device, args.repeats, "c")["c"]
             torch.set_num_threads(1)
             with mp.get_context("spawn").Pool(2) as pool:
                 both = sum(pool.map(_process_rate, [(batch, args.repeats)] * 2))
             print(f"(c) at B = {batch}: 1 thread {one:,.0f}; 2 threads {two:,.0f} ({two / one:.2f}x); "
                   f"2 processes x 1 thread {both:,.0f} ({both / one:.2f}x)")
+        print(f"load average at the end {os.getloadavg()[0]:.1f} (scaling needs both cores idle)")
 
 
 if __name__ == "__main__":
