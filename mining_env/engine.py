@@ -150,7 +150,7 @@ class BatchedMiningEngine:
             rows = rows.nonzero().reshape(-1)
         if len(rows) and (rows.min() < 0 or rows.max() >= self.batch_size):
             raise ValueError(f"index={rows.tolist()} is invalid: expected episode indices in [0, {self.batch_size})")
-        layouts = _as_layouts(layouts, len(rows)) if isinstance(layouts, Layout) else list(layouts)
+        layouts = [layouts] * len(rows) if isinstance(layouts, Layout) else list(layouts)
         if len(layouts) != len(rows):
             raise ValueError(f"layouts has {len(layouts)} entries for {len(rows)} selected episodes")
         for i, layout in enumerate(layouts):

@@ -36,7 +36,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from mining_env.config import Layout, layout_for_seed, sample_layout
+from mining_env.config import Layout, sample_layout
 from mining_env.engine import BatchedMiningEngine
 from mining_env.team_env import CooperativeMiningTeamEnv
 
@@ -73,10 +73,10 @@ class MiningVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.reward_space = batch_space(self.single_reward_space, self.num_envs)
-        self._fixed_layout = single.parallel.layout if not self.config.randomize_layout else None
+        # The fixed layout (explicit or of layout_seed); with randomize_layout every reset replaces it.
+        self.engine = BatchedMiningEngine(self.config, single.parallel.layout, batch_size=self.num_envs,
+                                          device=device, dtype=dtype)
         single.close()
-        first = self._fixed_layout if self._fixed_layout is not None else layout_for_seed(self.config)
-        self.engine = BatchedMiningEngine(self.config, first, batch_size=self.num_envs, device=device, dtype=dtype)
         self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._started = False
