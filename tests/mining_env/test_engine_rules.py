@@ -10,7 +10,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mining_env.config import Layout, make_config, sample_layout
+from mining_env.config import Layout, make_config, sample_layout, team_fitness
 from mining_env.cooperative_mining import quadrant as reference_quadrant
 from mining_env.engine import BatchedMiningEngine, _quadrant, rollout
 
@@ -269,3 +269,37 @@ def test_bad_layouts_actions_and_masks_raise():
         engine.set_layouts([l3], index=[2])
     with pytest.raises(ValueError, match="2 selected episodes"):
         engine.set_layouts([l3], index=[0, 1])
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), preset=st.sampled_from(["c3", "c4"]), coupling=st.integers(1, 3),
+       presence=st.booleans(), weighted=st.booleans(), mode=st.sampled_from(["sparse", "increments"]))
+def test_invariants_over_whole_episodes(seed, preset, coupling, presence, weighted, mode):
+    """Stages only rise, by at most one per step; credits are the values of the stages passed; Phi is the
+    config's team fitness of the refined ores; rewards sum to Phi; sensors and utilities are non-negative."""
+    config = make_config(preset, coupling=coupling, presence_only=presence, phi1_value_weighted=weighted,
+                         reward_mode=mode, max_steps=20)
+    layouts = _random_layouts(config, 4, seed)
+    engine = BatchedMiningEngine(config, layouts, dtype=torch.float64)
+    gen = torch.Generator().manual_seed(seed)
+    values = engine.ore_values
+    total_reward = torch.zeros(4, 2, dtype=torch.float64)
+    # Agents gather on one ore per episode so that stages do advance.
+    goal = engine.ore_positions[:, :1]
+    for _ in range(config.max_steps):
+        before = engine.stages.clone()
+        move = (goal - engine.positions) / config.max_speed + torch.randn(4, config.n_agents, 2, generator=gen,
+                                                                          dtype=torch.float64) * 0.3
+        work = torch.rand(4, config.n_agents, 1, generator=gen, dtype=torch.float64) * 2 - 0.5
+        obs, reward, utility, truncated = engine.step(torch.cat([move, work], dim=2))
+        step = engine.stages - before
+        assert ((step == 0) | (step == 1)).all() and (engine.stages <= 3).all()
+        assert (obs >= 0).all() and (utility >= 0).all()
+        total_reward += reward
+    credits = torch.stack([(values * (engine.stages > c)).sum(1) for c in range(3)], dim=1)
+    torch.testing.assert_close(engine.class_credits, credits)
+    for i, layout in enumerate(layouts):
+        want = team_fitness(engine.stages[i].numpy() == 3, layout, config)
+        np.testing.assert_allclose(engine.team_fitness[i].numpy(), want, rtol=0, atol=1e-12)
+    torch.testing.assert_close(total_reward, engine.team_fitness)
+    assert truncated.all()
