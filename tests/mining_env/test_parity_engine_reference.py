@@ -46,7 +46,7 @@ F32_FREE_OBS_ATOL = 2e-3
 
 
 def _option_sets() -> list:
-    """24 configs: every combination of the boolean options over the two presets, with drawn scalars."""
+    """24 configs: 24 of the 32 combinations of preset and the boolean/reward options, with drawn scalars."""
     rng = np.random.default_rng(2024)
     combos = list(itertools.product(("c3", "c4"), (False, True), (False, True), (False, True),
                                     ("sparse", "increments")))
@@ -58,7 +58,9 @@ def _option_sets() -> list:
             reward_mode=mode, coupling=int(rng.integers(1, 5)), max_steps=int(rng.choice([30, 50])),
             work_threshold=float(rng.choice([0.0, -0.3, 0.4])), distance_floor=float(rng.choice([1.0, 2.5])),
             empty_quadrant_value=float(rng.choice([0.0, 0.0, -1.0])), shared_radius=bool(i % 3 == 0),
-            obs_radius_range=(10.0, 30.0) if i % 3 == 1 else (10.0, 14.0), layout_seed=i))
+            obs_radius_range=(10.0, 30.0) if i % 3 == 1 else (10.0, 14.0), psi=float(rng.choice([8.0, 3.0])),
+            utility_weights=tuple((float(w), float(1 - w)) for w in rng.uniform(0, 1, 3)) if i % 2 else
+            make_config(preset).utility_weights, layout_seed=i))
     return configs
 
 
