@@ -12,15 +12,6 @@ from moiim.buffers import TrajectoryBuffer
 HEADINGS = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    # Small networks: under `pytest -n 2` on 2 cores, torch's default of one thread per core oversubscribes
-    # them, and a retrain runs more than 10 times slower.
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
 
 def heading_rollouts(n_episodes: int, seed: int):
     """Real trajectories from the reference env (c3, 16 agents, T = 50): every agent keeps one action, a heading

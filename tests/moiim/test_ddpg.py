@@ -10,15 +10,6 @@ from moiim.policy import random_vectors, vector_to_actor
 STEP = 0.25
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    # Small networks: under `pytest -n 2` on 2 cores, torch's default of one thread per core oversubscribes
-    # them, and training runs more than 10 times slower.
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
 
 def reach_buffer(n: int, horizon: int, seed: int) -> TrajectoryBuffer:
     """A one-dimensional reach task in the env's shapes: sensor 0 is a position x in [-1, 1] (the other 19 read
