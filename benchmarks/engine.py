@@ -176,7 +176,7 @@ def main() -> None:
           + (f"; GPU peak {gpu:.0f} MiB" if gpu else ""))
 
     if device.type == "cpu":
-        for batch in (64, largest):
+        for batch in sorted({8, 64, largest}):
             one = engine_rates(batch, device, args.repeats, "c")["c"]
             torch.set_num_threads(2)
             two = engine_rates(batch, device, args.repeats, "c")["c"]
