@@ -14,7 +14,8 @@ episode). Every agent has its own MLP 20-64-64-64-3 (float32).
   products alone (``baddbmm`` per layer, nothing else), as env steps/s; (c)/(d) is the fraction of it reached.
 
 Each number is the median of ``--repeats`` timings of whole episodes. Then: peak resident memory of (c) at the
-largest batch (its own process), and (c) with 2 threads and with 2 processes of 1 thread each.
+largest batch (its own process), and (c) with 2 threads and with 2 processes of 1 thread each at B = 8 (weights
+in cache), 64 and the largest (weights streamed from memory, whose bandwidth the two cores share).
 """
 
 from __future__ import annotations
