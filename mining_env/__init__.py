@@ -17,6 +17,8 @@ from mining_env.team_env import CooperativeMiningTeamEnv, LinearReward
 
 ENV_IDS = {preset: f"mining_env/CooperativeMining{preset.upper()}-v0" for preset in PRESETS}
 """Registered id per preset, the same in Gymnasium's and PettingZoo's registries."""
+DEFAULT_ENV_ID = "mining_env/CooperativeMining-v0"
+"""SPEC's name for the default preset, ``c3``: registered as well, as an alias of ``ENV_IDS["c3"]``."""
 TEAM_ENTRY_POINT = "mining_env.team_env:CooperativeMiningTeamEnv"
 VECTOR_ENTRY_POINT = "mining_env.vector_env:MiningVectorEnv"
 
@@ -26,7 +28,7 @@ def register_envs() -> None:
 
     Gymnasium's passive checker is off: its one finding would be the vector reward, which is the design (the
     tests run the full ``check_env``)."""
-    for preset, env_id in ENV_IDS.items():
+    for preset, env_id in [*ENV_IDS.items(), ("c3", DEFAULT_ENV_ID)]:
         if env_id not in gym.registry:
             gym.register(env_id, entry_point=TEAM_ENTRY_POINT, kwargs={"preset": preset}, disable_env_checker=True,
                          vector_entry_point=VECTOR_ENTRY_POINT)
@@ -38,4 +40,4 @@ def register_envs() -> None:
 register_envs()
 
 __all__ = ["CooperativeMiningEnv", "CooperativeMiningTeamEnv", "LinearReward", "parallel_env", "register_envs",
-           "ENV_IDS", "MiningConfig", "Layout", "PRESETS", "make_config", "sample_layout"]
+           "ENV_IDS", "DEFAULT_ENV_ID", "MiningConfig", "Layout", "PRESETS", "make_config", "sample_layout"]

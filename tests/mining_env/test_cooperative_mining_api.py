@@ -75,7 +75,7 @@ def test_gym_make_with_module_prefix_in_a_fresh_interpreter():
 
 
 def test_registered_ids_build_the_presets():
-    for preset, env_id in mining_env.ENV_IDS.items():
+    for preset, env_id in [*mining_env.ENV_IDS.items(), ("c3", mining_env.DEFAULT_ENV_ID)]:
         team = gym.make(env_id, reward_mode="increments").unwrapped
         assert isinstance(team, CooperativeMiningTeamEnv)
         assert team.config == make_config(preset, reward_mode="increments")
