@@ -292,6 +292,13 @@ class Layout:
         if (radii <= 0).any():
             _layout_fail("obs_radii", radii, "expected radii > 0")
 
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # Unpickled arrays come back writable: keep a layout read-only after a round trip as well.
+        for name, value in state.items():
+            value = np.array(value)
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
     @property
     def n_ores(self) -> int:
         return len(self.ore_types)
