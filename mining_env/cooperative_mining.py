@@ -23,7 +23,7 @@ ores. Every agent senses only densities of nearby agents and ores, in four quadr
 
 The world is held by pymunk: agents are kinematic bodies, ores are sensor circles of their work radius, and
 one point query per agent returns the candidate agents and ores within its observation radius. The inclusive
-distance tests on those candidates are then done in float64 numpy, exactly as in `rules.md`, so that the
+distance tests on those candidates are then done in float64 numpy, exactly as in `docs/rules.md`, so that the
 batched torch engine reproduces this env to 1e-9.
 
 ### Observations
@@ -426,7 +426,7 @@ class CooperativeMiningEnv(ParallelEnv, EzPickle):
         return Neighbourhood(ai, aj, agent_delta, _distance(agent_delta), oi, ok, ore_delta, _distance(ore_delta))
 
     def _observe(self, nb: "Neighbourhood", stages: np.ndarray) -> np.ndarray:
-        """The ``(S, 20)`` float64 observations (rules.md step 7)."""
+        """The ``(S, 20)`` float64 observations (docs/rules.md, step 7)."""
         lay, c = self.layout, self.config
         sums = np.zeros((lay.n_agents, OBS_DIM))
         counted = np.zeros((lay.n_agents, OBS_DIM), dtype=np.int64)
@@ -444,7 +444,7 @@ class CooperativeMiningEnv(ParallelEnv, EzPickle):
         return np.where(counted > 0, sums, c.empty_quadrant_value)
 
     def _utilities(self, oi: np.ndarray, ok: np.ndarray, stages: np.ndarray) -> np.ndarray:
-        """Eq. 9 (rules.md step 8) from the (agent ``oi`` inside ore ``ok``) pairs and the new stages."""
+        """Eq. 9 (docs/rules.md, step 8) from the (agent ``oi`` inside ore ``ok``) pairs and the new stages."""
         lay, c = self.layout, self.config
         keep = stages[ok] < REFINED
         if c.stage_aware_utility:

@@ -1,4 +1,4 @@
-"""The batched engine: cooperative mining's rules (``notes/rules.md``, SPEC 1.8) over ``B`` episodes in torch.
+"""The batched engine: cooperative mining's rules (``docs/rules.md``, SPEC 1.8) over ``B`` episodes in torch.
 
 The pymunk env in :mod:`mining_env.cooperative_mining` is the reference that users step one episode at a time;
 this engine runs the same rules on ``B`` independent episodes at once, on any torch device and dtype, and is

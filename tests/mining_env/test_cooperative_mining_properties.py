@@ -2,7 +2,7 @@
 
 Invariants: stages never go back and advance at most once per step, Phi stays within its bounds, observations
 are finite, non-negative and inside the observation space, every episode runs to truncation at step 50 with
-rewards summing to Phi. And the env equals a dense, pymunk-free reading of rules.md (every agent against every
+rewards summing to Phi. And the env equals a dense, pymunk-free reading of docs/rules.md (every agent against every
 agent and ore), so pymunk's candidate queries never miss a pair.
 """
 
@@ -40,7 +40,7 @@ def seek_actions(snapshot, layout, rng, scale):
 
 
 def dense_rules(layout, config, pos, stages, actions):
-    """One step of rules.md on full matrices: new positions, stages, observations and utilities."""
+    """One step of docs/rules.md on full matrices: new positions, stages, observations and utilities."""
     a = np.clip(actions, -1.0, 1.0)
     pos = np.clip(pos + config.max_speed * a[:, :2], 0.0, config.map_size)
     working = np.ones(len(a), bool) if config.presence_only else a[:, 2] > config.work_threshold

@@ -1,4 +1,4 @@
-"""Known-answer scenarios of the reference env, each from an explicit layout (rules.md)."""
+"""Known-answer scenarios of the reference env, each from an explicit layout (docs/rules.md)."""
 
 import math
 
