@@ -23,12 +23,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m moiim", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("train", help="train MOI-IM and write a run directory")
-    run.add_argument("--preset", choices=sorted(PRESETS), default="paper-c3")
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--preset", choices=sorted(PRESETS), default=None, help="default: paper-c3")
+    run.add_argument("--seed", type=int, default=None, help="default: 0")
     run.add_argument("--frames", type=_frames, default=None, help="total environment steps (default: the preset's)")
     run.add_argument("--device", default=None, help="torch device (default: the preset's, cpu)")
     run.add_argument("--out", type=Path, required=True, help="run directory")
-    run.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    run.add_argument("--resume", action="store_true",
+                     help="continue the run in --out from its last checkpoint (--frames may extend it)")
     run.add_argument("--threads", type=int, default=1,
                      help="torch threads (default 1: runs scale by running seeds side by side)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -39,13 +40,24 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.resume and (args.out / "config.json").exists():
         config = load_config(args.out)
+        if args.frames is not None:
+            config = config.replace(total_frames=args.frames)
+        asked = make_train_config(args.preset or "paper-c3", seed=config.seed, device=config.device,
+                                  total_frames=config.total_frames)
+        conflicts = [f"--{name}" for name, differs in (
+            ("preset", args.preset is not None and asked != config),
+            ("seed", args.seed is not None and args.seed != config.seed),
+            ("device", args.device is not None and args.device != config.device)) if differs]
+        if conflicts:
+            parser.error(f"--resume continues the run in {args.out} as its config.json says; "
+                         f"{', '.join(conflicts)} differ from it (only --frames may change, to extend the run)")
     else:
-        overrides = {"seed": args.seed}
+        overrides = {"seed": 0 if args.seed is None else args.seed}
         if args.frames is not None:
             overrides["total_frames"] = args.frames
         if args.device is not None:
             overrides["device"] = args.device
-        config = make_train_config(args.preset, **overrides)
+        config = make_train_config(args.preset or "paper-c3", **overrides)
     metrics = train(config, args.out, resume=args.resume, progress=not args.quiet)
     last = metrics.iloc[-1]
     print(f"{args.out}: {int(last['generation'])} generations, {int(last['frames'])} frames, "

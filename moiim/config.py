@@ -105,11 +105,15 @@ class TrainConfig:
         for name, _ in overrides:
             if name not in fields:
                 _fail("env_overrides", name, f"expected MiningConfig fields: {sorted(fields)}")
-        self.env_config()  # validates the overridden values, naming the field
+            if name in ("layout_seed", "randomize_layout"):
+                _fail("env_overrides", name, "MOI-IM plays one fixed layout, drawn from TrainConfig.seed")
+        env = self.env_config()  # validates the overridden values, naming the field
+        # Keep them as MiningConfig normalised them (tuples), so that a config read back from JSON is equal.
+        object.__setattr__(self, "env_overrides", tuple((k, getattr(env, k)) for k, _ in overrides))
 
-        positive_ints = ("total_frames", "checkpoint_every", "population_size", "migration_period",
+        positive_ints = ("total_frames", "checkpoint_every", "population_size", "n_elites", "migration_period",
                          "buffer_capacity")
-        non_negative_ints = ("seed", "n_elites", "ae_train_steps", "es_steps_per_generation",
+        non_negative_ints = ("seed", "ae_train_steps", "es_steps_per_generation",
                              "ddpg_steps_per_generation")
         for name in positive_ints + non_negative_ints:
             value = getattr(self, name)
@@ -175,8 +179,8 @@ PRESETS: dict[str, TrainConfig] = {
     "paper-c4": TrainConfig(env_preset="c4", total_frames=1_500_000),
     "demo": TrainConfig(env_preset="c3", total_frames=250_000),
 }
-"""``paper-c3`` / ``paper-c4``: the paper's section 4.2 values where it gives them; ``demo``: ``paper-c3`` for 250 k frames, about
-two minutes on one core (``make demo``)."""
+"""``paper-c3`` / ``paper-c4``: the paper's section 4.2 values where it gives them; ``demo``: ``paper-c3`` for
+250 k frames, about two minutes on one core (``make demo``)."""
 
 
 def make_train_config(preset: str, **overrides: Any) -> TrainConfig:

@@ -31,8 +31,9 @@ class Evaluation:
     """``(B, 3)`` ore value credited to each class (the ``f_i`` of the ``mu`` update)."""
     frames: int
     """Environment steps taken (``B * T``)."""
-    rollout: Rollout
-    """The engine's rollout, with the per-agent trajectories when recorded."""
+    rollout: Rollout | None
+    """The engine's rollout, with the per-agent trajectories when recorded (``None`` once restored from a
+    checkpoint, which keeps only the numbers above)."""
 
 
 class TeamEvaluator:

@@ -10,10 +10,12 @@ An island lives through *periods* (alg. 2's outer iterations, ``TrainConfig.migr
 * :meth:`Island.end_period` (line 7): the ES result ``theta^n`` and the DDPG actor ``theta^pg`` are registered
   and enter both archives.
 
-Behaviours. A policy is described by the trajectory of its last mainland episode (its latest, for a policy that
-played in several), kept as the autoencoder's fixed-size summary; every member of either archive has one, so
-re-projecting an archive after a retrain needs no new rollout. A policy made on the island is described by
-one episode in the team its ES parent last played in (SPEC 3), and those frames count.
+Behaviours. A policy is described by its trajectory in its latest mainland generation (in the first of its
+teams in population order, when it plays in several), kept as the autoencoder's fixed-size summary; every
+member of either archive has one, so re-projecting an archive after a retrain needs no new rollout. The novelty
+archive's descriptors are refreshed at each retrain, not when a member plays again. A perturbed or new island
+policy is described by one episode in the ES parent's team (SPEC 3: the team it last played in; here the first
+elite team it plays in at the last archive refresh [A]), and those frames count.
 """
 
 from __future__ import annotations
@@ -49,8 +51,8 @@ class Island:
         latent = config.autoencoder.latent_dim
         self.elite = EliteArchive(cls, latent)
         self.novelty = NoveltyArchive(latent)
-        self._summary_rows: dict[int, int] = {}
-        self._summaries = torch.zeros(0, device=device)
+        self._summary_rows: dict[int, int] = {}  # policy id -> its row of _summaries
+        self._summaries = torch.zeros(0, device=device)  # rows beyond len(_summary_rows) are spare capacity
         self._uncatalogued: list[int] = []  # observed before the first retrain: not yet in the novelty archive
         # The team each elite-archive member last played in: (classes (S,), flat weights (S, D), its slot).
         self._teams: dict[int, tuple[np.ndarray, torch.Tensor, int]] = {}
@@ -65,15 +67,17 @@ class Island:
     def observe(self, ids: np.ndarray, next_obs: torch.Tensor, actions: torch.Tensor) -> None:
         """Keep the behaviour summaries of policies ``ids`` from their trajectories ``(n, T, 20)``, ``(n, T, 3)``."""
         summaries = self.autoencoder.summarize(next_obs, actions)
-        if self._summaries.numel() == 0:
-            self._summaries = torch.zeros(0, summaries.shape[1], device=summaries.device)
         new = [int(i) for i in ids if int(i) not in self._summary_rows]
         for i in new:
             self._summary_rows[i] = len(self._summary_rows)
         self._uncatalogued += new
-        if new:
-            self._summaries = torch.cat([self._summaries, summaries.new_zeros(len(new), summaries.shape[1])])
-        rows = torch.tensor([self._summary_rows[int(i)] for i in ids], device=summaries.device)
+        needed = len(self._summary_rows)
+        if self._summaries.ndim != 2 or needed > len(self._summaries):  # grow by doubling: amortised O(1)
+            grown = summaries.new_zeros(max(needed, 2 * len(self._summaries)), summaries.shape[1])
+            if self._summaries.ndim == 2:
+                grown[:len(self._summaries)] = self._summaries
+            self._summaries = grown
+        rows = torch.tensor([self._summary_rows[int(i)] for i in ids], dtype=torch.int64, device=summaries.device)
         self._summaries[rows] = summaries
 
     def describe(self, ids: np.ndarray) -> torch.Tensor:
@@ -167,7 +171,7 @@ class Island:
         return {
             "buffer": self.buffer.state_dict(), "autoencoder": self.autoencoder.state_dict(),
             "ddpg": self.ddpg.state_dict(), "elite": self.elite.state_dict(), "novelty": self.novelty.state_dict(),
-            "summary_ids": torch.tensor(rows, dtype=torch.int64), "summaries": self._summaries.clone(),
+            "summary_ids": torch.tensor(rows, dtype=torch.int64), "summaries": self._summaries[:len(rows)].clone(),
             "uncatalogued": torch.tensor(self._uncatalogued, dtype=torch.int64),
             "team_ids": torch.tensor(team_ids, dtype=torch.int64),
             "teams": [_team_state(self._teams[i]) for i in team_ids],
@@ -183,7 +187,7 @@ class Island:
         self.elite = EliteArchive.from_state_dict(state["elite"])
         self.novelty = NoveltyArchive.from_state_dict(state["novelty"])
         self._summary_rows = {int(i): row for row, i in enumerate(state["summary_ids"].tolist())}
-        self._summaries = state["summaries"].clone()
+        self._summaries = state["summaries"].to(self.buffer.device)
         self._uncatalogued = state["uncatalogued"].tolist()
         self._teams = {int(i): _team_from_state(t) for i, t in zip(state["team_ids"].tolist(), state["teams"])}
         self.es_theta, self.es_parent = state["es_theta"], int(state["es_parent"])

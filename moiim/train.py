@@ -41,7 +41,7 @@ from moiim.mainland import next_generation
 from moiim.migration import migrate
 from moiim.policy import n_parameters, random_vectors
 from moiim.registry import PolicyRegistry
-from moiim.storage import load_checkpoint, save_checkpoint, write_bytes_atomic, write_csv_atomic, write_json_atomic
+from moiim.storage import load_checkpoint, save_checkpoint, write_csv_atomic, write_json_atomic
 from moiim.teams import Teams, sample_teams
 
 CHECKPOINT = "checkpoint.pt"
@@ -217,6 +217,7 @@ class MOIIM:
             "evaluated_teams": {"ids": torch.from_numpy(self.evaluated_teams.ids.copy()),
                                 "classes": torch.from_numpy(self.evaluated_teams.classes.copy())},
             "metrics": self.metrics,
+            "last": {name: torch.from_numpy(np.array(getattr(self.last, name))) for name in _KEPT_EVALUATION},
         }
 
     @classmethod
@@ -235,7 +236,13 @@ class MOIIM:
         run.evaluated_teams = Teams(state["evaluated_teams"]["ids"].numpy(),
                                     state["evaluated_teams"]["classes"].numpy())
         run.metrics = list(state["metrics"])
+        run.last = Evaluation(**{name: state["last"][name].numpy() for name in _KEPT_EVALUATION},
+                              frames=0, rollout=None)
         return run
+
+
+_KEPT_EVALUATION = ("phi", "phi_normalised", "refined_fraction", "class_credits")
+"""What a checkpoint keeps of the last evaluation: enough for the metrics and the Pareto-front outputs."""
 
 
 def _write_outputs(run: MOIIM, out: Path, final: bool) -> None:
@@ -243,11 +250,7 @@ def _write_outputs(run: MOIIM, out: Path, final: bool) -> None:
     if final:
         table, weights = run.pareto_front()
         write_csv_atomic(out / "pareto_front.csv", table)
-        import io
-
-        buffer = io.BytesIO()
-        torch.save(weights, buffer)
-        write_bytes_atomic(out / "pareto_teams.pt", buffer.getvalue())
+        save_checkpoint(out / "pareto_teams.pt", weights)
         run.registry.write_lineage(out / "lineage.csv")
 
 
@@ -255,17 +258,19 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
           max_generations: int | None = None) -> pd.DataFrame:
     """Run MOI-IM until ``config.total_frames`` frames, writing into ``out``; returns the metrics.
 
-    ``resume=True`` continues from ``out/checkpoint.pt`` (with the config stored there, which must equal
-    ``config``); ``max_generations`` stops early (after a checkpoint), as a kill would.
+    ``resume=True`` continues from ``out/checkpoint.pt``, whose config must equal ``config`` but for
+    ``total_frames`` (a finished run can be extended); ``max_generations`` stops early, as a kill would.
     """
     out = Path(out)
     checkpoint = out / CHECKPOINT
     if resume and checkpoint.exists():
         state = load_checkpoint(checkpoint)
         stored = TrainConfig.from_dict(state["config"])
-        if stored != config:
+        if stored.replace(total_frames=config.total_frames) != config:
             raise ValueError(f"--resume: {checkpoint} was written by another config; its config.json is the one "
-                             "to resume with")
+                             "to resume with (only total_frames may change)")
+        state["config"] = config.to_dict()
+        write_json_atomic(out / "config.json", config.to_dict())
         run = MOIIM.from_state_dict(state)
     else:
         if (out / "metrics.csv").exists() and not resume:
@@ -285,7 +290,7 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
         started, frames_before = time.perf_counter(), run.frames
         generation = run.mainland_generation()                          # alg. 2 line 10, alg. 3
         run.island_steps()                                              # alg. 2 line 11, alg. 4 lines 4-6
-        if run.generation % config.migration_period == 0:
+        if (run.generation - 1) % config.migration_period == 0:       # generation 1 was alg. 2 line 7
             run.end_period(generation)                                  # alg. 2 lines 12-14
         run.wall_seconds += time.perf_counter() - started
         run.metrics.append(run.metrics_row())
@@ -299,7 +304,7 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
         _write_outputs(run, out, final=False)
     bar.close()
     save_checkpoint(checkpoint, run.state_dict())
-    _write_outputs(run, out, final=run.last is not None)
+    _write_outputs(run, out, final=True)
     if run.frames >= config.total_frames:
         from leaderboard.figures import plot_run
 

@@ -55,7 +55,7 @@ def test_frames_count_every_environment_step(tmp_path):
     # every second one (a migration) also two describing episodes per island.
     assert frames[0] == 4 * 50
     steps = np.diff(frames)
-    migration = metrics["generation"].to_numpy()[1:] % 2 == 0
+    migration = (metrics["generation"].to_numpy()[1:] - 1) % 2 == 0
     assert np.all(steps[~migration] == FRAMES_PER_GENERATION)
     assert np.all(steps[migration] == FRAMES_PER_GENERATION + 3 * 2 * 50)
 
@@ -79,6 +79,11 @@ def test_refuses_to_overwrite_or_resume_another_config(tmp_path):
         train(tiny_config(total_frames=2 * FRAMES_PER_GENERATION), tmp_path, progress=False)
     with pytest.raises(ValueError, match="another config"):
         train(tiny_config(total_frames=2 * FRAMES_PER_GENERATION, seed=5), tmp_path, resume=True, progress=False)
+    longer = train(tiny_config(total_frames=4 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
+    assert longer["frames"].iloc[-1] >= 4 * FRAMES_PER_GENERATION  # a finished run is extended
+    (tmp_path / "pareto_front.csv").unlink()  # as if killed after the last checkpoint, before the final outputs
+    train(tiny_config(total_frames=4 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
+    assert len(pd.read_csv(tmp_path / "pareto_front.csv")) >= 1
 
 
 def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path):
@@ -105,3 +110,12 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path):
     resumed = pd.read_csv(killed / "metrics.csv")
     pd.testing.assert_frame_equal(comparable(resumed), comparable(reference), check_dtype=False)
     assert (killed / "lineage.csv").read_bytes() == (tmp_path / "reference" / "lineage.csv").read_bytes()
+
+
+def test_cli_resume_refuses_flags_that_contradict_the_stored_config(tmp_path, capsys):
+    from moiim.__main__ import main
+
+    write_json_atomic(tmp_path / "config.json", tiny_config(seed=2).to_dict())
+    with pytest.raises(SystemExit) as stop:
+        main(["train", "--out", str(tmp_path), "--resume", "--seed", "3"])
+    assert stop.value.code == 2 and "--seed" in capsys.readouterr().err

@@ -13,6 +13,13 @@ def test_presets_hold_the_papers_values():
     assert PRESETS["paper-c4"].env_config().n_agents == 18
 
 
+def test_round_trip_through_json_keeps_tuple_overrides_equal():
+    import json
+
+    cfg = TrainConfig(env_overrides=(("composition", (5, 5, 6)), ("iron_radius_range", [9, 11])))
+    assert TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+
+
 def test_round_trip_through_a_dict():
     cfg = make_train_config("paper-c3", seed=4, env_overrides=(("presence_only", True),))
     again = TrainConfig.from_dict(cfg.to_dict())
@@ -21,6 +28,7 @@ def test_round_trip_through_a_dict():
 
 @pytest.mark.parametrize("field, value, words", [
     ("population_size", 0, "population_size=0"),
+    ("n_elites", 0, "n_elites=0"),
     ("n_elites", 20, "n_elites=20"),
     ("mutation_prob", 1.5, "mutation_prob=1.5"),
     ("sampling", "greedy", "sampling='greedy'"),
@@ -47,3 +55,5 @@ def test_bad_env_override_names_the_env_field():
         TrainConfig(env_overrides=(("coupling", 0),))
     with pytest.raises(ValueError, match="env_overrides='speed'"):
         TrainConfig(env_overrides=(("speed", 2),))
+    with pytest.raises(ValueError, match="env_overrides='randomize_layout'.*fixed layout"):
+        TrainConfig(env_overrides=(("randomize_layout", True),))
