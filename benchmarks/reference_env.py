@@ -54,6 +54,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=20, help="episodes per measurement (50 steps each)")
     args = parser.parse_args()
+    torch.set_num_threads(1)  # one core, as benchmarks/engine.py measures the batched engine
     print(f"pymunk reference env, one team at a time; {platform.processor() or platform.machine()}, "
           f"torch {torch.__version__} with {torch.get_num_threads()} thread(s); {args.episodes} episodes each\n")
     print("| preset | actions | env steps / s | agent steps / s | ms / env step |")

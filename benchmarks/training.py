@@ -2,21 +2,22 @@
 
     python benchmarks/training.py [--preset paper-c3] [--generations 60]
 
-Runs the loop of ``moiim.train`` (the same methods, in the same order) and times each phase of alg. 2:
-the mainland (evaluation, buffers, NSGA-II), the islands' NS-ES rollouts, DDPG, and the period ends
-(autoencoder retrains, archives, migration).
+First ``moiim.train.train`` end to end (files and checkpoints included) for that many generations' frames, then
+the same steps of ``MOIIM`` timed one by one: the mainland (evaluation, buffers, NSGA-II), the islands' NS-ES
+and DDPG steps, and the period ends (autoencoder retrains, archives, migration).
 """
 
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
 from collections import defaultdict
 
 import torch
 
 from moiim.config import PRESETS, make_train_config
-from moiim.train import MOIIM
+from moiim.train import MOIIM, train
 
 
 def main() -> None:
@@ -40,18 +41,22 @@ def main() -> None:
     frames_start, wall_start = run.frames, time.perf_counter()
     for _ in range(args.generations):
         generation = timed("mainland", run.mainland_generation)
-        for island in run.islands:
-            for _ in range(config.es_steps_per_generation):
-                run.frames += timed("islands: NS-ES", island.es_step, run.evaluator, run.generator)
-            timed("islands: DDPG", island.ddpg_steps, run.generator)
-        if run.generation % config.migration_period == 0:
+        timed("islands (NS-ES, DDPG)", run.island_steps)
+        if (run.generation - 1) % config.migration_period == 0:
             timed("period ends", run.end_period, generation)
     wall = time.perf_counter() - wall_start
     frames = run.frames - frames_start
 
+    with tempfile.TemporaryDirectory() as out:
+        started = time.perf_counter()
+        metrics = train(config.replace(total_frames=run.frames), out, progress=False)
+        end_to_end = time.perf_counter() - started
+
     print(f"MOI-IM {args.preset}, {args.generations} generations, 1 torch thread, "
           f"M = {config.population_size} teams, Z = {config.es.population}")
-    print(f"frames {frames:,}  wall {wall:.1f} s  ->  {frames / wall:,.0f} frames/s with learning "
+    print(f"train() end to end: {metrics['frames'].iloc[-1]:,} frames in {end_to_end:.1f} s -> "
+          f"{metrics['frames'].iloc[-1] / end_to_end:,.0f} frames/s with learning, files and checkpoints")
+    print(f"steps alone: {frames:,} frames in {wall:.1f} s -> {frames / wall:,.0f} frames/s "
           f"({wall / args.generations * 1e3:.0f} ms per generation)")
     print(f"{'phase':<22}{'seconds':>9}{'share':>8}")
     for name, seconds in spent.items():

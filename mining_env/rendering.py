@@ -74,10 +74,6 @@ class FrameDrawer:
         return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
 
 
-def draw_frame(layout: Layout, state: dict, config: MiningConfig, size_px: int = 640) -> np.ndarray:
-    """One ``(H, W, 3)`` uint8 frame of ``state`` (the env's snapshot dict) on ``layout``."""
-    return FrameDrawer(layout, config, size_px).draw(state)
-
 
 def _rgb(hex_colour: str) -> tuple[float, float, float]:
     return tuple(int(hex_colour[i:i + 2], 16) / 255 for i in (1, 3, 5))

@@ -84,7 +84,7 @@ class MiningVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         """Reset every sub-env (or ``options["reset_mask"]``'s); ``seed``: an int (sub-env ``i`` gets
         ``seed + i``) or one seed per sub-env."""
-        super().reset(seed=seed)
+        super().reset(seed=seed if seed is None or isinstance(seed, (int, np.integer)) else None)
         if seed is not None:
             seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer)) else seed
             if len(seeds) != self.num_envs:

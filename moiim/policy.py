@@ -64,7 +64,8 @@ def vector_to_actor(vector: torch.Tensor, hidden: Sequence[int] = HIDDEN_SIZES) 
     if vector.shape != (n_parameters(hidden),):
         raise ValueError(f"vector has shape {tuple(vector.shape)}; an actor with hidden sizes {tuple(hidden)} "
                          f"has {n_parameters(hidden)} parameters")
-    actor = Actor(hidden).to(vector.dtype)
+    with torch.random.fork_rng(devices=[]):  # the init is overwritten at once: leave the global RNG alone
+        actor = Actor(hidden).to(vector.dtype)
     nn.utils.vector_to_parameters(vector.detach().clone(), actor.parameters())
     return actor
 

@@ -17,8 +17,9 @@ origin                      parents
 ``ddpg``                    0 or 1  the island's DDPG actor (its previous snapshot as parent, if any)
 ==========================  ======  ==========================================================================
 
-The registry also keeps, per policy, the number of mainland teams it played in and the sum of their ``Phi``
-(:meth:`~PolicyRegistry.record_evaluations`): fig. 6 colours each node by the mean fitness of its teams.
+The registry also keeps, per policy, the number of mainland teams it played in and the sum of the ``Phi`` it
+was given for them (:meth:`~PolicyRegistry.record_evaluations`; ``moiim.train`` passes normalised ``Phi``, so the
+lineage's ``mean_phi_0/1`` are normalised): fig. 6 colours each node by the mean fitness of its teams.
 
 The flat weight vectors (``moiim.policy`` layout) live in one growing ``(capacity, D)`` tensor. A policy that
 nothing refers to any more can be :meth:`~PolicyRegistry.release`\\ d: its row is reused by later policies and

@@ -118,3 +118,12 @@ def test_bad_actions_and_step_before_reset_raise():
     vec.reset(seed=0)
     with pytest.raises(ValueError, match=r"\(2, 16, 3\)"):
         vec.step(np.zeros((16, 3)))
+
+
+def test_one_seed_per_sub_env_equals_the_integer_seed():
+    def first_obs(seed):
+        vec = gym.make_vec(C3, num_envs=3, vectorization_mode="vector_entry_point", randomize_layout=True)
+        return vec.reset(seed=seed)[0]
+
+    assert np.array_equal(first_obs([7, 8, 9]), first_obs(7))
+    assert not np.array_equal(first_obs([7, 8, 9]), first_obs([9, 8, 7]))
