@@ -11,7 +11,8 @@ from stable_baselines3.common.env_checker import check_env
 from mining_env import LinearReward
 
 
-def test_short_ppo_run_on_the_scalarised_view():
+def test_short_ppo_run_on_the_scalarised_view(tmp_path, monkeypatch):
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path))  # sb3's logger makes a folder; not in the shared /tmp
     team = gym.make("mining_env/CooperativeMiningC3-v0", reward_mode="increments")
     env = FlattenObservation(LinearReward(team, weights=(0.5, 0.5)))  # (16, 20) -> (320,) for MlpPolicy
     with warnings.catch_warnings():
