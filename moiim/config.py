@@ -64,6 +64,15 @@ class TrainConfig:
     mutation_std_scale: float = 0.1
     """Std of the Gaussian noise on a perturbed weight, relative to ``|w|`` (as MERL). [A]"""
 
+    # -- initial populations (alg. 2, line 2) ----------------------------------------------------------------
+    initial_pool_size: int = 0
+    """Random policies per class in the initial populations ``pop_i``; ``0``: enough to fill every slot of every
+    team, ``ceil(M * S / 3)``. A small pool puts copies of one policy in several slots of a team, which is how a
+    random team can meet the coupling ``c``. [A] (the paper gives no size)"""
+    init_scale: float = 1.0
+    """Factor on the initial policies' weights and biases (``moiim.policy.random_vectors``; ``1.0``: PyTorch's
+    default ``nn.Linear`` init, whose random actors barely move). [A]"""
+
     # -- islands (alg. 4) ------------------------------------------------------------------------------------
     migration_period: int = 10
     """Mainland generations between two migrations (alg. 2's outer iteration). [A] (see the module docstring)"""
@@ -113,7 +122,7 @@ class TrainConfig:
 
         positive_ints = ("total_frames", "checkpoint_every", "population_size", "n_elites", "migration_period",
                          "buffer_capacity")
-        non_negative_ints = ("seed", "ae_train_steps", "es_steps_per_generation",
+        non_negative_ints = ("seed", "initial_pool_size", "ae_train_steps", "es_steps_per_generation",
                              "ddpg_steps_per_generation")
         for name in positive_ints + non_negative_ints:
             value = getattr(self, name)
@@ -125,6 +134,9 @@ class TrainConfig:
         for name in ("mutation_prob", "mutation_fraction"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 _fail(name, getattr(self, name), "expected a probability in [0, 1]")
+        if isinstance(self.init_scale, bool) or not isinstance(self.init_scale, (int, float)) \
+                or not 0 < self.init_scale < math.inf:
+            _fail("init_scale", self.init_scale, "expected a finite number > 0")
         for name in ("mutation_std_scale", "mu_learning_rate", "mu_entropy"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \

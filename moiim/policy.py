@@ -71,13 +71,19 @@ def vector_to_actor(vector: torch.Tensor, hidden: Sequence[int] = HIDDEN_SIZES) 
 
 
 def random_vectors(n: int, generator: torch.Generator, hidden: Sequence[int] = HIDDEN_SIZES,
-                   dtype: torch.dtype = torch.float32) -> torch.Tensor:
+                   dtype: torch.dtype = torch.float32, scale: float = 1.0) -> torch.Tensor:
     """``(n, D)`` flat vectors of freshly initialised actors (PyTorch's default ``nn.Linear`` init), drawn
-    from ``generator`` so that a seed fixes them."""
+    from ``generator`` so that a seed fixes them.
+
+    ``scale`` multiplies every weight and bias bound (``1.0``, the default, is PyTorch's init exactly). The default
+    init gives actors whose actions are small and almost constant over an episode; ``scale > 1`` gives random
+    actors that move and work decisively (``moiim.config.TrainConfig.init_scale``)."""
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale < float("inf"):
+        raise ValueError(f"scale={scale!r} is invalid: expected a finite number > 0")
     sizes = layer_sizes(hidden)
     parts = []
     for n_in, n_out in zip(sizes[:-1], sizes[1:]):
-        bound = 1.0 / n_in ** 0.5  # kaiming_uniform(a=sqrt(5)) and the bias init both reduce to this bound
+        bound = scale / n_in ** 0.5  # kaiming_uniform(a=sqrt(5)) and the bias init both reduce to 1 / sqrt(n_in)
         w = (torch.rand(n, n_out * n_in, generator=generator, dtype=dtype) * 2 - 1) * bound
         b = (torch.rand(n, n_out, generator=generator, dtype=dtype) * 2 - 1) * bound
         parts += [w, b]

@@ -77,8 +77,9 @@ class MOIIM:
     def start(self) -> None:
         """Random pools per class, teams drawn with ``mu``, one mainland generation, then archives and islands."""
         size = self.config.population_size * self.layout.n_agents
-        pool = -(-size // N_CLASSES)  # enough policies per class to fill every slot of every team [A]
-        pools = [self.registry.add(random_vectors(pool, self.generator), c, "init", 0) for c in range(N_CLASSES)]
+        pool = self.config.initial_pool_size or -(-size // N_CLASSES)  # 0: enough to fill every slot [A]
+        pools = [self.registry.add(random_vectors(pool, self.generator, scale=self.config.init_scale), c, "init", 0)
+                 for c in range(N_CLASSES)]
         self.teams = sample_teams(self.config.population_size, self.layout.n_agents, softmax(self.w), pools,
                                   self.rng)
         self._release_unused()
