@@ -49,8 +49,9 @@ class TrainConfig:
     """Stop after this many environment steps (frames), counted everywhere: mainland and ES rollouts."""
     device: str = "cpu"
     """Torch device of the engine and the learners."""
-    checkpoint_every: int = 10
-    """Write a checkpoint every this many generations (and at the end)."""
+    checkpoint_every: int = 50
+    """Write a checkpoint every this many generations (and at the end). A checkpoint holds the buffers and every
+    behaviour summary of the novelty archive: about 240 MB at 1.5 M frames on ``paper-c3``."""
 
     # -- mainland (alg. 3) -----------------------------------------------------------------------------------
     population_size: int = 20
