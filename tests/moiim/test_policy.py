@@ -91,3 +91,11 @@ def test_bad_shapes_raise():
         vector_to_actor(torch.zeros(10))
     with pytest.raises(ValueError, match="teams \\* agents = 4"):
         PolicyStack.from_vectors(_vectors(4)).act_teams(torch.zeros(1, 3, 20))
+
+
+def test_random_vectors_scale_multiplies_the_init_bounds():
+    base = random_vectors(4, torch.Generator().manual_seed(0))
+    assert torch.equal(random_vectors(4, torch.Generator().manual_seed(0), scale=1.0), base)
+    torch.testing.assert_close(random_vectors(4, torch.Generator().manual_seed(0), scale=10.0), 10 * base)
+    with pytest.raises(ValueError, match="scale=0"):
+        random_vectors(4, torch.Generator().manual_seed(0), scale=0)

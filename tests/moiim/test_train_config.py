@@ -29,6 +29,8 @@ def test_round_trip_through_a_dict():
 @pytest.mark.parametrize("field, value, words", [
     ("population_size", 0, "population_size=0"),
     ("n_elites", 0, "n_elites=0"),
+    ("init_scale", 0.0, "init_scale=0.0"),
+    ("initial_pool_size", -1, "initial_pool_size=-1"),
     ("n_elites", 20, "n_elites=20"),
     ("mutation_prob", 1.5, "mutation_prob=1.5"),
     ("sampling", "greedy", "sampling='greedy'"),
