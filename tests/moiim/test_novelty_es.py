@@ -42,8 +42,8 @@ def test_centred_ranks():
                                torch.tensor([0.25, -0.25, 0.0, 0.5, -0.5]))
 
 
-def test_raw_update_is_algorithm_1_line_4():
-    config = ESConfig(population=6, sigma=0.1, lr=0.3)
+def step_seeing_the_perturbations(config):
+    """One seeded ES step from ``start()``: ``theta``, the new vector, the stats and the perturbed vectors."""
     seen = []
 
     def recording(vectors):
@@ -52,8 +52,14 @@ def test_raw_update_is_algorithm_1_line_4():
 
     theta = start()
     new, stats = es_step(theta, recording, ARCHIVE, torch.Generator().manual_seed(0), config)
-    eps = (seen[0] - theta) / config.sigma
-    eta = knn_novelty(describe(seen[0])[0], ARCHIVE, config.k)
+    return theta, new, stats, seen[0]
+
+
+def test_raw_update_is_algorithm_1_line_4():
+    config = ESConfig(population=6, sigma=0.1, lr=0.3)
+    theta, new, stats, perturbed = step_seeing_the_perturbations(config)
+    eps = (perturbed - theta) / config.sigma
+    eta = knn_novelty(describe(perturbed)[0], ARCHIVE, config.k)
     torch.testing.assert_close(new, theta + config.lr / (6 * config.sigma) * (eta[:, None] * eps).sum(0))
     assert stats.mean_novelty == pytest.approx(eta.mean().item())
     assert stats.max_novelty == pytest.approx(eta.max().item())
@@ -63,17 +69,10 @@ def test_raw_update_is_algorithm_1_line_4():
 
 def test_ranked_update_uses_mirrored_pairs_and_centred_ranks():
     config = ESConfig(population=8, sigma=0.1, lr=0.3, update="ranked")
-    seen = []
-
-    def recording(vectors):
-        seen.append(vectors.clone())
-        return describe(vectors)
-
-    theta = start()
-    new, _ = es_step(theta, recording, ARCHIVE, torch.Generator().manual_seed(0), config)
-    eps = (seen[0] - theta) / config.sigma
+    theta, new, _, perturbed = step_seeing_the_perturbations(config)
+    eps = (perturbed - theta) / config.sigma
     torch.testing.assert_close(eps[:4], -eps[4:])  # theta + sigma eps_j and theta - sigma eps_j
-    ranks = centred_ranks(knn_novelty(describe(seen[0])[0], ARCHIVE, config.k))
+    ranks = centred_ranks(knn_novelty(describe(perturbed)[0], ARCHIVE, config.k))
     torch.testing.assert_close(new, theta + config.lr / (8 * config.sigma) * (ranks[:4] - ranks[4:]) @ eps[:4])
 
 
