@@ -5,7 +5,8 @@ objectives **maximised**) and hands it here with the teams. :func:`next_generati
 
 1. sorts the teams into Pareto fronts and computes the crowding distance within each front (lines 4-5), with
    pymoo's non-dominated sorting and NSGA-II crowding distance applied to ``-Phi`` (pymoo minimises);
-2. keeps the ``e`` best teams as elites, by front, then by crowding distance, larger first (line 6);
+2. keeps the ``e`` best teams as elites, by front, then by crowding distance, larger first, exact ties at random
+   (line 6);
 3. makes each of the ``M - e`` new teams (lines 7-11) from an elite ``t_x ~ U(E)`` and a non-elite ``t_y`` chosen
    by crowded binary tournament among ``T - E`` (Miller & Goldberg 1995, Deb et al. 2002):
    * the new team has ``t_y``'s slots and classes (the operators act on "the policies from the remainder of the
@@ -63,12 +64,13 @@ def rank_and_crowding(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rank, crowding
 
 
-def select_elites(rank: np.ndarray, crowding: np.ndarray, n_elites: int) -> np.ndarray:
+def select_elites(rank: np.ndarray, crowding: np.ndarray, n_elites: int, rng: np.random.Generator) -> np.ndarray:
     """Indices of the ``n_elites`` best teams, best first: lower rank first, then larger crowding distance;
-    exact ties go to the lower index (alg. 3, line 6)."""
+    exact ties are broken at random, as pymoo's NSGA-II survival does (alg. 3, line 6). A fixed tie rule would
+    freeze the elites while every team has the same ``Phi`` (all zero before any ore is refined)."""
     if not 0 <= n_elites <= len(rank):
         raise ValueError(f"n_elites={n_elites!r} is invalid: expected 0..{len(rank)}")
-    return np.lexsort((-crowding, rank))[:n_elites]
+    return np.lexsort((rng.permutation(len(rank)), -crowding, rank))[:n_elites]
 
 
 def crowded_tournament(rank: np.ndarray, crowding: np.ndarray, candidates: np.ndarray,
@@ -138,7 +140,7 @@ def next_generation(teams: Teams, phi: np.ndarray, registry: PolicyRegistry, rng
         raise ValueError(f"mutation_std_scale={mutation_std_scale!r} is invalid: expected a finite number >= 0")
 
     rank, crowding = rank_and_crowding(phi)
-    elites = select_elites(rank, crowding, n_elites)
+    elites = select_elites(rank, crowding, n_elites, rng)
     others = np.setdiff1d(np.arange(len(teams)), elites)
     playing = np.unique(teams.ids)
     vectors = dict(zip(playing.tolist(), registry.vectors(playing)))

@@ -3,6 +3,7 @@ random fronts, the maximisation sign, elite choice, tournament preference order,
 operators, and whole generations (registration, alignment of slots, determinism)."""
 
 import moocore
+import scipy.stats
 import numpy as np
 import pytest
 import torch
@@ -30,7 +31,8 @@ def test_known_front_is_sorted_for_maximisation():
     assert rank.tolist() == [1, 0, 0, 0, 2]  # (2,2), (0,3), (3,0) dominate; (1,0) is below (1,1)
     # front 0 sorted on phi_0 is (0,3), (2,2), (3,0): the middle point's gaps are 3/3 and 3/3, over 2 objectives
     assert crowding[[2, 3]].tolist() == [np.inf, np.inf] and crowding[1] == pytest.approx(1.0)
-    assert select_elites(rank, crowding, 4).tolist() == [2, 3, 1, 0]
+    assert sorted(select_elites(rank, crowding, 4, np.random.default_rng(0))[:2].tolist()) == [2, 3]  # both inf
+    assert select_elites(rank, crowding, 4, np.random.default_rng(0))[2:].tolist() == [1, 0]
 
 
 @settings(max_examples=60, deadline=None)
@@ -90,7 +92,7 @@ def test_elites_agree_with_pymoo_rank_and_crowding_survival_on_minus_phi():
         phi = rng.uniform(0, 10, size=(m, 2))
         e = int(rng.integers(1, m))
         rank, crowding = rank_and_crowding(phi)
-        ours = select_elites(rank, crowding, e)
+        ours = select_elites(rank, crowding, e, rng)
         survivors = _pymoo_survival(phi, e)
         theirs = survivors.get("index").astype(int)
         # pymoo breaks exact ties at random: compare the (rank, crowding) profiles, and the sets when untied
@@ -100,6 +102,15 @@ def test_elites_agree_with_pymoo_rank_and_crowding_survival_on_minus_phi():
         order = np.lexsort((-crowding, rank))
         if e == m or (rank[order[e - 1]], crowding[order[e - 1]]) != (rank[order[e]], crowding[order[e]]):
             assert set(ours.tolist()) == set(theirs.tolist())
+
+
+def test_fully_tied_teams_are_drawn_as_elites_at_random():
+    # Before any ore is refined every team has Phi = 0: every team must have its chance to be an elite.
+    rank, crowding = rank_and_crowding(np.zeros((20, 2)))
+    rng = np.random.default_rng(0)
+    counts = np.bincount(np.concatenate([select_elites(rank, crowding, 5, rng) for _ in range(2000)]),
+                         minlength=20)
+    assert scipy.stats.chisquare(counts).pvalue > P_MIN  # uniform: each team 500 times in expectation
 
 
 def test_tournament_preference_order():
@@ -174,9 +185,9 @@ def test_generation_keeps_elites_and_registers_every_new_policy_with_its_parents
     before = len(reg)
     out = next_generation(teams, phi, reg, np.random.default_rng(0), generation=7, n_elites=2)
     assert out.rank.tolist() == [0, 0, 2, 1, 3, 0]
-    assert out.elites.tolist() == [0, 1]  # front 0 crowding: both extremes inf, (3,3) finite
-    assert np.array_equal(out.teams.ids[:2], teams.ids[[0, 1]])
-    assert np.array_equal(out.teams.classes[:2], teams.classes[[0, 1]])
+    assert sorted(out.elites.tolist()) == [0, 1]  # front 0 crowding: both extremes inf (a tie), (3,3) finite
+    assert np.array_equal(out.teams.ids[:2], teams.ids[out.elites])
+    assert np.array_equal(out.teams.classes[:2], teams.classes[out.elites])
     assert len(out.teams) == 6 and out.teams.team_size == 6
     non_elite_layouts = {tuple(r) for r in teams.classes[2:]}
     elite_ids = set(teams.ids[:2].ravel().tolist())
