@@ -45,6 +45,7 @@ is left alone); minibatches from the ``torch.Generator`` passed to :meth:`retrai
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, NamedTuple, Sequence
 
 import torch
@@ -53,20 +54,14 @@ from torch.nn import functional as F
 
 from mining_env.config import ACT_DIM, OBS_DIM
 from moiim.buffers import TrajectoryBuffer
+from moiim.validation import check, is_int
 
 LATENT_DIM = 2
 """Dimension of the behaviour space [A] (SPEC 3)."""
 MIN_INPUT_STD = 0.1
 """Floor of the input standard deviations (inputs are symlog sensors and actions, of order 1)."""
 
-
-def _check(name: str, value: Any, ok: bool, allowed: str) -> None:
-    if not ok:
-        raise ValueError(f"AutoencoderConfig.{name}={value!r} is invalid: {allowed}")
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
+_check = partial(check, "AutoencoderConfig")
 
 
 @dataclass(frozen=True)
@@ -85,17 +80,17 @@ class AutoencoderConfig:
     """Summaries per gradient step (drawn with replacement)."""
 
     def __post_init__(self) -> None:
-        _check("n_windows", self.n_windows, _is_int(self.n_windows) and self.n_windows >= 1,
+        _check("n_windows", self.n_windows, is_int(self.n_windows) and self.n_windows >= 1,
                "expected an integer >= 1")
         hidden = tuple(self.hidden) if isinstance(self.hidden, (tuple, list)) else ()
-        _check("hidden", self.hidden, len(hidden) >= 1 and all(_is_int(h) and h >= 1 for h in hidden),
+        _check("hidden", self.hidden, len(hidden) >= 1 and all(is_int(h) and h >= 1 for h in hidden),
                "expected a non-empty sequence of integers >= 1")
         object.__setattr__(self, "hidden", hidden)
-        _check("latent_dim", self.latent_dim, _is_int(self.latent_dim) and self.latent_dim >= 1,
+        _check("latent_dim", self.latent_dim, is_int(self.latent_dim) and self.latent_dim >= 1,
                "expected an integer >= 1")
         _check("lr", self.lr, isinstance(self.lr, (int, float)) and not isinstance(self.lr, bool) and
                0 < self.lr < float("inf"), "expected a finite number > 0")
-        _check("batch_size", self.batch_size, _is_int(self.batch_size) and self.batch_size >= 1,
+        _check("batch_size", self.batch_size, is_int(self.batch_size) and self.batch_size >= 1,
                "expected an integer >= 1")
 
 

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, NamedTuple
 
 import torch
@@ -52,11 +53,9 @@ from torch.nn import functional as F
 from mining_env.config import ACT_DIM, OBS_DIM
 from moiim.buffers import TrajectoryBuffer
 from moiim.policy import HIDDEN_SIZES, Actor, actor_to_vector, vector_to_actor
+from moiim.validation import check
 
-
-def _check(name: str, value: Any, ok: bool, allowed: str) -> None:
-    if not ok:
-        raise ValueError(f"DDPGConfig.{name}={value!r} is invalid: {allowed}")
+_check = partial(check, "DDPGConfig")
 
 
 def _is_number(value: Any) -> bool:

@@ -36,23 +36,19 @@ by the caller, so a seed fixes the step.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, Callable, NamedTuple
 
 import torch
+
+from moiim.validation import check, is_int
 
 Describe = Callable[[torch.Tensor], tuple[torch.Tensor, int]]
 """``describe(vectors (Z, D)) -> (descriptors (Z, latent_dim), frames used)``."""
 
 UPDATES = ("raw", "ranked")
 
-
-def _check(name: str, value: Any, ok: bool, allowed: str) -> None:
-    if not ok:
-        raise ValueError(f"ESConfig.{name}={value!r} is invalid: {allowed}")
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
+_check = partial(check, "ESConfig")
 
 
 def _is_positive(value: Any) -> bool:
@@ -76,11 +72,11 @@ class ESConfig:
     (Conti et al. 2018)."""
 
     def __post_init__(self) -> None:
-        _check("population", self.population, _is_int(self.population) and self.population >= 2,
+        _check("population", self.population, is_int(self.population) and self.population >= 2,
                "expected an integer >= 2")
         _check("sigma", self.sigma, _is_positive(self.sigma), "expected a finite number > 0")
         _check("lr", self.lr, _is_positive(self.lr), "expected a finite number > 0")
-        _check("k", self.k, _is_int(self.k) and self.k >= 1, "expected an integer >= 1")
+        _check("k", self.k, is_int(self.k) and self.k >= 1, "expected an integer >= 1")
         _check("update", self.update, self.update in UPDATES, f"expected one of {UPDATES}")
         if self.update == "ranked":
             _check("population", self.population, self.population % 2 == 0,
