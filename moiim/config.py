@@ -26,6 +26,7 @@ from moiim.ddpg import DDPGConfig
 from moiim.novelty_es import ESConfig
 
 from moiim.sampling import STRATEGIES as SAMPLING_STRATEGIES
+from moiim.mainland import CROSSOVERS
 
 _NESTED = {"autoencoder": AutoencoderConfig, "es": ESConfig, "ddpg": DDPGConfig}
 
@@ -64,6 +65,14 @@ class TrainConfig:
     """``m_f``: fraction of a mutated policy's weights perturbed (paper 4.2.2)."""
     mutation_std_scale: float = 0.1
     """Std of the Gaussian noise on a perturbed weight, relative to ``|w|`` (as MERL). [A]"""
+    crossover: str = "policy"
+    """The mainland's single-point crossover (``moiim.mainland``): ``"policy"``, one-point on the flat vectors of
+    two same-class policies (SPEC 3); ``"team"``, one-point over the team's list of policies, which hands the
+    elite's policies to the child whole. [A]"""
+    shared_class_policy: bool = False
+    """How a team is drawn from the pools (alg. 2, lines 6 and 13): ``False`` draws a policy for every slot (SPEC
+    3); ``True`` draws one policy per class per team, played by every agent of that class in the team. The
+    mainland's operators act on policies, so a shared team's children stay shared. [A]"""
 
     # -- initial populations (alg. 2, line 2) ----------------------------------------------------------------
     initial_pool_size: int = 0
@@ -143,6 +152,10 @@ class TrainConfig:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value < 0:
                 _fail(name, value, "expected a finite number >= 0")
+        if self.crossover not in CROSSOVERS:
+            _fail("crossover", self.crossover, f"expected one of {CROSSOVERS}")
+        if not isinstance(self.shared_class_policy, bool):
+            _fail("shared_class_policy", self.shared_class_policy, "expected True or False")
         if self.sampling not in SAMPLING_STRATEGIES:
             _fail("sampling", self.sampling, f"expected one of {SAMPLING_STRATEGIES}")
         for name, kind in _NESTED.items():

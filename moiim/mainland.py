@@ -11,9 +11,17 @@ objectives **maximised**) and hands it here with the teams. :func:`next_generati
    by crowded binary tournament among ``T - E`` (Miller & Goldberg 1995, Deb et al. 2002):
    * the new team has ``t_y``'s slots and classes (the operators act on "the policies from the remainder of the
      teams", section 3.1);
-   * crossover, slot by slot: the policy in slot ``s`` of ``t_y`` is crossed (one-point, on the flat vectors)
-     with a policy of the same class drawn uniformly from ``t_x``'s slots of that class. If ``t_x`` has no policy
-     of that class, or the drawn one is the same policy, the slot's policy is kept as it is [A];
+   * crossover acts on ``t_y``'s distinct policies, in slot order (a policy that sits in several slots of ``t_y``
+     is one gene: the child holds one policy in all of those slots). The partner of a policy is a policy of the
+     same class drawn uniformly from ``t_x``'s slots of that class; if ``t_x`` has no policy of that class, or
+     the drawn one is the same policy, the policy is kept as it is. Two readings of the paper's "single-point
+     crossover ... sampling policies from low-fitness and elite teams" [A]:
+
+     - ``crossover="policy"`` (default, SPEC 3): every policy is crossed with its partner, one-point on the
+       flat vectors;
+     - ``crossover="team"``: one-point over the team's list of policies: a cut uniform in ``1..n-1``, and the
+       head or the tail (probability 1/2 each) takes the partners, whole; the other side keeps ``t_y``'s
+       policies. A good elite's policies then reach its children intact, and mutation makes near copies;
    * mutation: each policy of the new team, with probability ``m_p``, perturbs ``round(m_f * D)`` distinct
      weights ``w`` by ``N(0, (std_scale * |w|)^2)`` (paper 4.2.2; SPEC 3 [A], as MERL);
 4. returns the next population: the elites (best first), then the new teams (line 12).
@@ -35,6 +43,8 @@ from moiim.registry import PolicyRegistry
 from moiim.teams import Teams
 
 _CROWDING = get_crowding_function("cd")  # NSGA-II crowding distance, pymoo's implementation
+CROSSOVERS = ("policy", "team")
+"""The two readings of alg. 3's single-point crossover (see the module docstring)."""
 
 
 def _check_fitness(phi: np.ndarray, n_teams: int | None = None) -> np.ndarray:
@@ -127,7 +137,7 @@ class Generation:
 
 def next_generation(teams: Teams, phi: np.ndarray, registry: PolicyRegistry, rng: np.random.Generator,
                     generation: int, n_elites: int, mutation_prob: float = 0.3, mutation_fraction: float = 0.15,
-                    mutation_std_scale: float = 0.1) -> Generation:
+                    mutation_std_scale: float = 0.1, crossover: str = "policy") -> Generation:
     """One NSGA-II generation over evaluated teams (alg. 3, lines 4-12); new policies are registered in
     ``registry`` as born in ``generation``. See the module docstring for every rule."""
     phi = _check_fitness(phi, len(teams))
@@ -136,6 +146,8 @@ def next_generation(teams: Teams, phi: np.ndarray, registry: PolicyRegistry, rng
     for name, value in (("mutation_prob", mutation_prob), ("mutation_fraction", mutation_fraction)):
         if not 0.0 <= value <= 1.0:
             raise ValueError(f"{name}={value!r} is invalid: expected a probability in [0, 1]")
+    if crossover not in CROSSOVERS:
+        raise ValueError(f"crossover={crossover!r} is invalid: expected one of {CROSSOVERS}")
     if not (np.isfinite(mutation_std_scale) and mutation_std_scale >= 0):
         raise ValueError(f"mutation_std_scale={mutation_std_scale!r} is invalid: expected a finite number >= 0")
 
@@ -149,7 +161,7 @@ def next_generation(teams: Teams, phi: np.ndarray, registry: PolicyRegistry, rng
         x = int(elites[rng.integers(n_elites)])
         y = crowded_tournament(rank, crowding, others, rng)
         children_ids.append(_make_child(teams, x, y, vectors, registry, rng, generation, mutation_prob,
-                                        mutation_fraction, mutation_std_scale))
+                                        mutation_fraction, mutation_std_scale, crossover))
         children_classes.append(teams.classes[y])
     new_teams = Teams(np.array(children_ids, dtype=np.int64).reshape(-1, teams.team_size),
                       np.array(children_classes, dtype=np.int64).reshape(-1, teams.team_size))
@@ -158,27 +170,42 @@ def next_generation(teams: Teams, phi: np.ndarray, registry: PolicyRegistry, rng
 
 def _make_child(teams: Teams, x: int, y: int, vectors: dict[int, torch.Tensor], registry: PolicyRegistry,
                 rng: np.random.Generator, generation: int, mutation_prob: float, mutation_fraction: float,
-                std_scale: float) -> list[int]:
+                std_scale: float, crossover: str) -> list[int]:
     """The ids of the new team made from elite ``x`` and non-elite ``y`` (crossover, then mutation);
-    ``vectors`` maps the id of every policy of the population to its weights."""
-    child = []
-    for own, cls in zip(teams.ids[y], teams.classes[y]):
-        own = int(own)
+    ``vectors`` maps the id of every policy of the population to its weights. The operators act on ``y``'s
+    policies, not its slots: a policy that sits in several slots of ``y`` gives one new policy, in all of them."""
+    own_ids = list(dict.fromkeys(int(i) for i in teams.ids[y]))  # y's distinct policies, in slot order
+    own_class = {int(i): int(c) for i, c in zip(teams.ids[y], teams.classes[y])}
+    from_x = _team_crossover_side(len(own_ids), rng) if crossover == "team" else np.ones(len(own_ids), bool)
+    child = {}
+    for own, take in zip(own_ids, from_x):
+        cls = own_class[own]
         partners = teams.ids[x][teams.classes[x] == cls]
-        partner = int(partners[rng.integers(len(partners))]) if len(partners) else own
+        partner = int(partners[rng.integers(len(partners))]) if take and len(partners) else own
         crossed = partner != own
         vector = vectors[own]
-        if crossed:
+        if crossed and crossover == "policy":
             vector = one_point_crossover(vector, vectors[partner], rng)
+        elif crossed:
+            vector = vectors[partner]
         mutated = rng.random() < mutation_prob
         if mutated:
             vector = mutate(vector, rng, mutation_fraction, std_scale)
-        if crossed:
+        if crossed and crossover == "policy":
             origin, parents = ("crossover+mutation" if mutated else "crossover"), (own, partner)
         elif mutated:
-            origin, parents = "mutation", (own,)
+            origin, parents = "mutation", (partner,)
         else:
-            child.append(own)
+            child[own] = partner
             continue
-        child.append(int(registry.add(vector, int(cls), origin, generation, [parents])[0]))
-    return child
+        child[own] = int(registry.add(vector, cls, origin, generation, [parents])[0])
+    return [child[int(own)] for own in teams.ids[y]]
+
+
+def _team_crossover_side(n: int, rng: np.random.Generator) -> np.ndarray:
+    """Which of ``n`` policies a team-level one-point crossover takes from the elite: a cut uniform in ``1..n-1``,
+    the head or the tail (probability 1/2 each) from the elite; with one policy, the elite's with probability 1/2."""
+    if n == 1:
+        return np.array([rng.random() < 0.5])
+    head = np.arange(n) < int(rng.integers(1, n))
+    return head if rng.random() < 0.5 else ~head

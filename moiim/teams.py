@@ -92,9 +92,12 @@ def _check_mu(mu: np.ndarray) -> np.ndarray:
 
 
 def sample_teams(n_teams: int, team_size: int, mu: np.ndarray, pools: Sequence[np.ndarray],
-                 rng: np.random.Generator) -> Teams:
+                 rng: np.random.Generator, shared: bool = False) -> Teams:
     """``n_teams`` teams of ``team_size`` slots: each slot draws its class from ``Categorical(mu)``, then a policy
     of that class uniformly from ``pools[class]`` (SPEC 3, alg. 2 lines 6 and 13).
+
+    ``shared=True`` draws one policy per class per team instead, and every slot of that class in the team plays
+    it (parameter sharing within a class, as MARL commonly does between agents of one type).
 
     ``pools[c]`` holds the candidate ids of class ``c`` (duplicates count as extra weight). A class whose pool is
     empty cannot be drawn: ``mu`` is conditioned on the classes with a non-empty pool (renormalised over them);
@@ -117,6 +120,9 @@ def sample_teams(n_teams: int, team_size: int, mu: np.ndarray, pools: Sequence[n
     for c, pool in enumerate(pools):
         slots = classes == c
         n = int(slots.sum())
-        if n:
+        if n and shared:
+            per_team = pool[rng.integers(len(pool), size=n_teams)]
+            ids[slots] = np.broadcast_to(per_team[:, None], classes.shape)[slots]
+        elif n:
             ids[slots] = pool[rng.integers(len(pool), size=n)]
     return Teams.from_unsorted(ids, classes)

@@ -81,7 +81,7 @@ class MOIIM:
         pools = [self.registry.add(random_vectors(pool, self.generator, scale=self.config.init_scale), c, "init", 0)
                  for c in range(N_CLASSES)]
         self.teams = sample_teams(self.config.population_size, self.layout.n_agents, softmax(self.w), pools,
-                                  self.rng)
+                                  self.rng, self.config.shared_class_policy)
         self._release_unused()
         generation = self.mainland_generation()
         for island in self.islands:
@@ -103,7 +103,7 @@ class MOIIM:
         self._feed_islands(teams, evaluation)
         generation = next_generation(teams, evaluation.phi, self.registry, self.rng, self.generation,
                                      self.config.n_elites, self.config.mutation_prob, self.config.mutation_fraction,
-                                     self.config.mutation_std_scale)
+                                     self.config.mutation_std_scale, self.config.crossover)
         self.evaluated_teams, self.teams = teams, generation.teams
         self.generation += 1
         self._release_unused()
@@ -145,7 +145,7 @@ class MOIIM:
         self.w = update_weights(self.w, self.period_credits, self.config.mu_learning_rate, self.config.mu_entropy)
         self.period_credits = np.zeros(N_CLASSES)
         self.teams = migrate(self.teams, self.config.n_elites, [island.elite.ids for island in self.islands],
-                             softmax(self.w), self.rng)
+                             softmax(self.w), self.rng, self.config.shared_class_policy)
         self._release_unused()
         for island in self.islands:
             island.retrain(self.generator)

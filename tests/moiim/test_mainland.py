@@ -221,6 +221,42 @@ def test_slots_of_a_class_the_elite_lacks_keep_their_policy():
         assert bool(((v == own) | (v == partner)).all())  # every weight from one of the two parents
 
 
+def test_a_policy_in_several_slots_becomes_one_new_policy_in_all_of_them():
+    reg = PolicyRegistry(D)
+    reg.add(torch.randn(6, D, generator=torch.Generator().manual_seed(1)), [0, 0, 0, 1, 1, 1], "init", 0)
+    # shared teams: every slot of a class plays one policy
+    teams = Teams([[0, 0, 3, 3, 3], [1, 1, 4, 4, 4], [2, 2, 5, 5, 5]], [[0, 0, 1, 1, 1]] * 3)
+    phi = np.array([[9, 9], [0, 0], [0, 0]], dtype=float)
+    for seed in range(5):
+        out = next_generation(teams, phi, reg, np.random.default_rng(seed), 1, n_elites=1, mutation_prob=0.5)
+        for child in out.teams.ids[1:]:
+            assert child[0] == child[1] and child[2] == child[3] == child[4]
+            assert child[0] >= 6 and child[2] >= 6  # crossed with the elite's policy: a new policy
+    assert len(reg) == 6 + 5 * 2 * 2  # per generation: two children, one new policy per class each
+
+
+def test_team_crossover_hands_a_contiguous_head_or_tail_of_whole_elite_policies_to_the_child():
+    reg = PolicyRegistry(D)
+    reg.add(torch.randn(12, D, generator=torch.Generator().manual_seed(2)), [0] * 4 + [1] * 4 + [2] * 4, "init", 0)
+    elite = [0, 1, 4, 5, 8, 9]  # x: two policies per class
+    teams = Teams([elite, [2, 3, 6, 7, 10, 11]], [[0, 0, 1, 1, 2, 2]] * 2)
+    phi = np.array([[1.0, 1.0], [0.0, 0.0]])
+    rng, sides = np.random.default_rng(0), set()
+    for _ in range(200):
+        out = next_generation(teams, phi, reg, rng, 1, n_elites=1, mutation_prob=0.0, crossover="team")
+        child = out.teams.ids[1]
+        assert len(reg) == 12  # no mutation: team crossover makes no new policy
+        taken = np.array([pid not in (2, 3, 6, 7, 10, 11) for pid in child])
+        for s, pid in enumerate(child):  # a taken slot holds an elite policy of its class
+            assert not taken[s] or pid in [e for e in elite if reg.classes([e])[0] == reg.classes([pid])[0]]
+        assert 0 < taken.sum() < 6 and (taken[0] or taken[-1])
+        assert (np.diff(taken.astype(int)) != 0).sum() == 1  # one cut: a head or a tail
+        sides.add("head" if taken[0] else "tail")
+    assert sides == {"head", "tail"}
+    out = next_generation(teams, phi, reg, rng, 1, n_elites=1, mutation_prob=1.0, crossover="team")
+    assert all(reg.origin(p) == "mutation" for p in out.teams.ids[1]) and len(reg) == 18
+
+
 def test_mutation_probability_and_origins():
     reg, teams = _population(seed=3, n_policies=40)
     rng = np.random.default_rng(5)
@@ -274,6 +310,7 @@ def test_generation_invariants(seed, n_elites):
     (dict(n_elites=7), "n_elites"),
     (dict(mutation_prob=1.5), "mutation_prob"),
     (dict(mutation_fraction=-0.1), "mutation_fraction"),
+    (dict(crossover="uniform"), "crossover='uniform'"),
 ])
 def test_bad_generation_arguments_raise(kwargs, match):
     reg, teams = _population()

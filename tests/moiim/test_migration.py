@@ -92,8 +92,9 @@ def test_a_seeded_bookkeeping_cycle_is_bit_identical_and_the_archives_follow_the
     for a, b in zip(e1 + n1, e2 + n2):
         assert np.array_equal(a.ids, b.ids) and np.array_equal(a.descriptors, b.descriptors)
     for c in range(3):
-        products = [i for i in e1[c].ids if r1.origin(i) == "es"]
-        assert len(products) <= 1 and all(r1.classes(e1[c].ids) == c)
+        last_period = max(r1.generation(i) for i in range(len(r1)))
+        new_products = [i for i in e1[c].ids if r1.origin(i) == "es" and r1.generation(i) == last_period]
+        assert len(new_products) <= 1 and all(r1.classes(e1[c].ids) == c)  # older products may still be elite
         assert set(e1[c].ids.tolist()) <= set(n1[c].ids.tolist())  # what is elite has played or is a product
     played = set(np.flatnonzero(r1.n_teams(np.arange(len(r1))) > 0).tolist())
     assert set(np.concatenate([n.ids for n in n1]).tolist()) - played <= {

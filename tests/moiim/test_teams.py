@@ -51,6 +51,21 @@ def test_slot_classes_follow_mu():
     assert chisquare(counts, np.full(3, counts.sum() / 3)).pvalue < 1e-12
 
 
+def test_shared_teams_give_every_slot_of_a_class_one_policy_drawn_uniformly_per_team():
+    mu = np.array([0.5, 0.3, 0.2])
+    teams = sample_teams(3000, 16, mu, POOLS, np.random.default_rng(3), shared=True)
+    assert (_class_of(teams.ids) == teams.classes).all()
+    counts = np.bincount(teams.classes.ravel(), minlength=3)
+    assert chisquare(counts, mu * counts.sum()).pvalue > P_MIN  # classes still follow mu slot by slot
+    for c, pool in enumerate(POOLS):
+        per_team = [np.unique(row[cls == c]) for row, cls in zip(teams.ids, teams.classes) if (cls == c).any()]
+        assert all(len(ids) == 1 for ids in per_team)  # one policy per class per team
+        drawn = np.array([ids[0] for ids in per_team])
+        assert chisquare([(drawn == pid).sum() for pid in pool]).pvalue > P_MIN
+    per_slot = sample_teams(3000, 16, mu, POOLS, np.random.default_rng(3))
+    assert any(len(np.unique(row[cls == 1])) > 1 for row, cls in zip(per_slot.ids, per_slot.classes))
+
+
 def test_policies_are_uniform_within_their_class_pool():
     teams = sample_teams(3000, 16, np.ones(3) / 3, POOLS, np.random.default_rng(1))
     for c, pool in enumerate(POOLS):

@@ -37,6 +37,8 @@ def test_round_trip_through_a_dict():
     ("target_tradeoff", (0.5,), "target_tradeoff"),
     ("env_preset", "c5", "env_preset='c5'"),
     ("es", {"sigma": 0.1}, "es="),
+    ("shared_class_policy", 1, "shared_class_policy=1"),
+    ("crossover", "uniform", "crossover='uniform'"),
 ])
 def test_bad_values_name_the_field(field, value, words):
     with pytest.raises(ValueError, match=words.replace("(", r"\(").replace(")", r"\)")):
