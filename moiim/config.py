@@ -200,13 +200,21 @@ class TrainConfig:
         return cls(**values)
 
 
+_SHARED = dict(shared_class_policy=True, crossover="team", init_scale=10.0)
+
 PRESETS: dict[str, TrainConfig] = {
     "paper-c3": TrainConfig(env_preset="c3", total_frames=1_500_000),
     "paper-c4": TrainConfig(env_preset="c4", total_frames=1_500_000),
+    "shared-c3": TrainConfig(env_preset="c3", total_frames=1_500_000, **_SHARED),
+    "shared-c4": TrainConfig(env_preset="c4", total_frames=1_500_000, **_SHARED),
     "demo": TrainConfig(env_preset="c3", total_frames=250_000),
 }
-"""``paper-c3`` / ``paper-c4``: the paper's section 4.2 values where it gives them; ``demo``: ``paper-c3`` for
-250 k frames, about two minutes on one core (``make demo``)."""
+"""``paper-c3`` / ``paper-c4``: the paper's section 4.2 values where it gives them, and SPEC's choices elsewhere.
+``shared-c3`` / ``shared-c4``: the same, with three [A] choices that let a team meet the coupling: one policy per
+class per team (``shared_class_policy``), a crossover that hands the elite's policies on whole
+(``crossover="team"``), and initial actors that move (``init_scale=10``). The README's Status gives what each
+preset measured.
+``demo``: ``paper-c3`` for 250 k frames, about two minutes on one core (``make demo``)."""
 
 
 def make_train_config(preset: str, **overrides: Any) -> TrainConfig:

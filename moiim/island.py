@@ -15,7 +15,8 @@ teams in population order, when it plays in several), kept as the autoencoder's 
 member of either archive has one, so re-projecting an archive after a retrain needs no new rollout. The novelty
 archive's descriptors are refreshed at each retrain, not when a member plays again. A perturbed or new island
 policy is described by one episode in the ES parent's team (SPEC 3: the team it last played in; here the first
-elite team it plays in at the last archive refresh [A]), and those frames count.
+elite team it plays in at the last archive refresh [A]), in every slot the parent plays there, and those frames
+count.
 """
 
 from __future__ import annotations
@@ -54,12 +55,12 @@ class Island:
         self._summary_rows: dict[int, int] = {}  # policy id -> its row of _summaries
         self._summaries = torch.zeros(0, device=device)  # rows beyond len(_summary_rows) are spare capacity
         self._uncatalogued: list[int] = []  # observed before the first retrain: not yet in the novelty archive
-        # The team each elite-archive member last played in: (classes (S,), flat weights (S, D), its slot).
-        self._teams: dict[int, tuple[np.ndarray, torch.Tensor, int]] = {}
+        # The team each elite-archive member last played in: (classes (S,), flat weights (S, D), its slots).
+        self._teams: dict[int, tuple[np.ndarray, torch.Tensor, np.ndarray]] = {}
         # The search of the current period: the ES vector, its parent, and the parent's team.
         self.es_theta: torch.Tensor | None = None
         self.es_parent = -1
-        self.es_team: tuple[np.ndarray, torch.Tensor, int] | None = None
+        self.es_team: tuple[np.ndarray, torch.Tensor, np.ndarray] | None = None
         self.last_ddpg_id = -1
         self.stats: dict[str, float] = {}
 
@@ -111,13 +112,15 @@ class Island:
 
     def _play_in_es_team(self, vectors: torch.Tensor, evaluator: TeamEvaluator
                          ) -> tuple[torch.Tensor, torch.Tensor, int]:
-        """Roll ``vectors`` out in the ES parent's slot of its team: their trajectories ``next_obs``, ``actions``
-        and the frames used."""
-        classes, team, slot = self.es_team
+        """Roll ``vectors`` out in the ES parent's place in its team (every slot the parent plays, so that a shared
+        team stays shared): the trajectories ``next_obs``, ``actions`` of the first of those slots, and the frames
+        used."""
+        classes, team, slots = self.es_team
         batch = team.unsqueeze(0).repeat(len(vectors), 1, 1)
-        batch[:, slot] = vectors.to(batch.dtype)
+        batch[:, slots] = vectors.to(batch.dtype).unsqueeze(1)
         result = evaluator.evaluate(np.tile(classes, (len(vectors), 1)), batch.flatten(0, 1), record=True).rollout
-        return result.next_obs[:, :, slot], result.actions[:, :, slot], result.frames
+        first = int(slots[0])
+        return result.next_obs[:, :, first], result.actions[:, :, first], result.frames
 
     def es_step(self, evaluator: TeamEvaluator, generator: torch.Generator) -> int:
         """Alg. 4, line 5: one NS-ES step of the period's search; returns the frames it used."""
@@ -157,12 +160,11 @@ class Island:
         self.elite.refresh(elites, phi, on_front, self.describe)
         self._teams = {}
         for team_ids, classes in zip(elites.ids, elites.classes):
-            slots = np.flatnonzero(classes == self.cls)
-            fresh = [s for s in slots if int(team_ids[s]) not in self._teams]
+            fresh = [int(i) for i in np.unique(team_ids[classes == self.cls]) if int(i) not in self._teams]
             if fresh:
                 vectors = registry.vectors(team_ids)
-                for s in fresh:
-                    self._teams[int(team_ids[s])] = (classes, vectors, int(s))
+                for pid in fresh:
+                    self._teams[pid] = (classes, vectors, np.flatnonzero(team_ids == pid))
 
     # -- checkpoints -------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -195,10 +197,11 @@ class Island:
         self.last_ddpg_id, self.stats = int(state["last_ddpg_id"]), dict(state["stats"])
 
 
-def _team_state(team: tuple[np.ndarray, torch.Tensor, int]) -> dict[str, Any]:
-    classes, vectors, slot = team
-    return {"classes": torch.from_numpy(np.array(classes)), "vectors": vectors, "slot": slot}
+def _team_state(team: tuple[np.ndarray, torch.Tensor, np.ndarray]) -> dict[str, Any]:
+    classes, vectors, slots = team
+    return {"classes": torch.from_numpy(np.array(classes)), "vectors": vectors,
+            "slots": torch.from_numpy(np.array(slots))}
 
 
-def _team_from_state(state: dict[str, Any]) -> tuple[np.ndarray, torch.Tensor, int]:
-    return state["classes"].numpy().copy(), state["vectors"], int(state["slot"])
+def _team_from_state(state: dict[str, Any]) -> tuple[np.ndarray, torch.Tensor, np.ndarray]:
+    return state["classes"].numpy().copy(), state["vectors"], state["slots"].numpy().copy()

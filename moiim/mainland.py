@@ -19,15 +19,18 @@ objectives **maximised**) and hands it here with the teams. :func:`next_generati
 
      - ``crossover="policy"`` (default, SPEC 3): every policy is crossed with its partner, one-point on the
        flat vectors;
-     - ``crossover="team"``: one-point over the team's list of policies: a cut uniform in ``1..n-1``, and the
-       head or the tail (probability 1/2 each) takes the partners, whole; the other side keeps ``t_y``'s
-       policies. A good elite's policies then reach its children intact, and mutation makes near copies;
-   * mutation: each policy of the new team, with probability ``m_p``, perturbs ``round(m_f * D)`` distinct
-     weights ``w`` by ``N(0, (std_scale * |w|)^2)`` (paper 4.2.2; SPEC 3 [A], as MERL);
+     - ``crossover="team"``: one-point over the team's list of ``n`` policies: a cut uniform in ``1..n-1``, and
+       the head or the tail (probability 1/2 each) takes the partners, whole; the other side keeps ``t_y``'s
+       policies (with ``n = 1``, the partner is taken with probability 1/2). A good elite's policies then reach its children intact, and mutation makes near copies;
+   * mutation: each policy that crossover left in the new team (one per distinct policy of ``t_y``), with
+     probability ``m_p``, perturbs ``round(m_f * D)`` distinct weights ``w`` by ``N(0, (std_scale * |w|)^2)``
+     (paper 4.2.2; SPEC 3 [A], as MERL);
 4. returns the next population: the elites (best first), then the new teams (line 12).
 
-Every policy that a new team holds and that did not exist before is registered with its parents; a slot that
-was neither crossed nor mutated keeps the parent's id. Random draws use a ``numpy.random.Generator``.
+Every policy that a new team holds and that did not exist before is registered with its parents (``crossover``:
+``t_y``'s policy and its partner; ``mutation``: the policy it perturbs, which after a team crossover may be the
+elite's). A policy neither spliced nor mutated keeps its id: ``t_y``'s own, or the elite's when a team crossover
+took it whole. Random draws use a ``numpy.random.Generator``.
 """
 
 from __future__ import annotations
@@ -182,16 +185,12 @@ def _make_child(teams: Teams, x: int, y: int, vectors: dict[int, torch.Tensor], 
         cls = own_class[own]
         partners = teams.ids[x][teams.classes[x] == cls]
         partner = int(partners[rng.integers(len(partners))]) if take and len(partners) else own
-        crossed = partner != own
-        vector = vectors[own]
-        if crossed and crossover == "policy":
-            vector = one_point_crossover(vector, vectors[partner], rng)
-        elif crossed:
-            vector = vectors[partner]
+        spliced = partner != own and crossover == "policy"
+        vector = one_point_crossover(vectors[own], vectors[partner], rng) if spliced else vectors[partner]
         mutated = rng.random() < mutation_prob
         if mutated:
             vector = mutate(vector, rng, mutation_fraction, std_scale)
-        if crossed and crossover == "policy":
+        if spliced:
             origin, parents = ("crossover+mutation" if mutated else "crossover"), (own, partner)
         elif mutated:
             origin, parents = "mutation", (partner,)

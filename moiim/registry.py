@@ -10,8 +10,8 @@ How a policy is made (``origin``) and how many parents it has:
 origin                      parents
 ==========================  ======  ==========================================================================
 ``init``                    0       a freshly initialised actor (alg. 2, line 2)
-``crossover``               2       one-point crossover on the mainland (alg. 3, line 9): (own slot, elite)
-``mutation``                1       Gaussian mutation on the mainland (alg. 3, line 10)
+``crossover``               2       one-point crossover on the mainland (alg. 3, line 9): (own policy, elite's)
+``mutation``                1       Gaussian mutation on the mainland (alg. 3, line 10) of the policy perturbed
 ``crossover+mutation``      2       both: the crossover child was mutated before it ever played
 ``es``                      1       the island's NS-ES result, from the policy the strategy ``chi`` drew
 ``ddpg``                    0 or 1  the island's DDPG actor (its previous snapshot as parent, if any)

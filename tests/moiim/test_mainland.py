@@ -247,14 +247,19 @@ def test_team_crossover_hands_a_contiguous_head_or_tail_of_whole_elite_policies_
         child = out.teams.ids[1]
         assert len(reg) == 12  # no mutation: team crossover makes no new policy
         taken = np.array([pid not in (2, 3, 6, 7, 10, 11) for pid in child])
-        for s, pid in enumerate(child):  # a taken slot holds an elite policy of its class
-            assert not taken[s] or pid in [e for e in elite if reg.classes([e])[0] == reg.classes([pid])[0]]
+        for s, pid in enumerate(child):  # every slot holds a policy of its own class; a taken one, the elite's
+            assert reg.classes([pid])[0] == out.teams.classes[1][s]
+            assert not taken[s] or pid in elite
         assert 0 < taken.sum() < 6 and (taken[0] or taken[-1])
         assert (np.diff(taken.astype(int)) != 0).sum() == 1  # one cut: a head or a tail
         sides.add("head" if taken[0] else "tail")
     assert sides == {"head", "tail"}
     out = next_generation(teams, phi, reg, rng, 1, n_elites=1, mutation_prob=1.0, crossover="team")
     assert all(reg.origin(p) == "mutation" for p in out.teams.ids[1]) and len(reg) == 18
+    parents = [reg.parents(p)[0] for p in out.teams.ids[1]]  # the policy perturbed: y's own or the elite's
+    assert all(reg.classes([p])[0] == c for p, c in zip(parents, out.teams.classes[1]))
+    from_elite = np.isin(parents, elite)
+    assert 0 < from_elite.sum() < 6 and (np.diff(from_elite.astype(int)) != 0).sum() == 1
 
 
 def test_mutation_probability_and_origins():

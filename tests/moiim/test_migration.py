@@ -38,6 +38,15 @@ def test_elites_are_kept_and_the_rest_is_sampled_with_mu():
     assert chisquare([(excavators == pid).sum() for pid in POOLS[1]]).pvalue > P_MIN
 
 
+def test_shared_migrants_play_one_policy_per_class_and_the_elites_are_kept():
+    teams = _population(200)
+    out = migrate(teams, 3, POOLS, np.ones(3) / 3, np.random.default_rng(1), shared=True)
+    assert np.array_equal(out.ids[:3], teams.ids[:3])
+    for ids, classes in zip(out.ids[3:], out.classes[3:]):
+        assert (ids // 100 - 1 == classes).all()
+        assert all(len(np.unique(ids[classes == c])) == 1 for c in np.unique(classes))
+
+
 def test_migration_is_seeded_and_validates_the_elite_count():
     teams = _population(10)
     a = migrate(teams, 2, POOLS, np.ones(3) / 3, np.random.default_rng(5))

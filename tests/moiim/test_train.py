@@ -119,3 +119,36 @@ def test_cli_resume_refuses_flags_that_contradict_the_stored_config(tmp_path, ca
     with pytest.raises(SystemExit) as stop:
         main(["train", "--out", str(tmp_path), "--resume", "--seed", "3"])
     assert stop.value.code == 2 and "--seed" in capsys.readouterr().err
+
+
+def _assert_shared(teams):
+    for ids, classes in zip(teams.ids, teams.classes):
+        for c in np.unique(classes):
+            assert len(np.unique(ids[classes == c])) == 1, (ids, classes)
+
+
+def test_shared_class_policies_stay_shared_through_generations_migrations_and_the_islands(tmp_path):
+    from moiim.train import MOIIM
+
+    config = tiny_config(shared_class_policy=True, crossover="team")
+    run = MOIIM(config)
+    run.start()
+    _assert_shared(run.teams)
+    for _ in range(5):
+        generation = run.mainland_generation()
+        _assert_shared(run.teams)
+        run.island_steps()
+        if (run.generation - 1) % config.migration_period == 0:
+            run.end_period(generation)
+            _assert_shared(run.teams)
+        for island in run.islands:  # ES perturbations replace the parent in every slot it plays
+            classes, vectors, slots = island.es_team
+            assert (classes[slots] == island.cls).all() and len(slots) == (classes == island.cls).sum()
+    assert not run.registry.lineage()["origin"].str.startswith("crossover").any()  # team crossover splices nothing
+    # and a stopped shared run resumes exactly
+    whole = train(config.replace(total_frames=6 * FRAMES_PER_GENERATION), tmp_path / "whole", progress=False)
+    train(config.replace(total_frames=6 * FRAMES_PER_GENERATION), tmp_path / "cut", progress=False,
+          max_generations=3)
+    resumed = train(config.replace(total_frames=6 * FRAMES_PER_GENERATION), tmp_path / "cut", resume=True,
+                    progress=False)
+    pd.testing.assert_frame_equal(comparable(whole), comparable(resumed))

@@ -13,6 +13,13 @@ def test_presets_hold_the_papers_values():
     assert PRESETS["paper-c4"].env_config().n_agents == 18
 
 
+def test_shared_presets_differ_from_the_paper_presets_in_their_three_choices_only():
+    for c in ("c3", "c4"):
+        paper, shared = PRESETS[f"paper-{c}"], PRESETS[f"shared-{c}"]
+        assert shared == paper.replace(shared_class_policy=True, crossover="team", init_scale=10.0)
+        assert (paper.shared_class_policy, paper.crossover, paper.init_scale) == (False, "policy", 1.0)
+
+
 def test_round_trip_through_json_keeps_tuple_overrides_equal():
     import json
 
