@@ -1,15 +1,15 @@
 """Figures, written as PNG next to the data they are drawn from.
 
 ``plot_run(run_dir)`` draws one run (its ``metrics.csv`` and ``pareto_front.csv``): the best team's refined
-fraction against frames, and the final Pareto front of normalised team fitness. ``plot_seeds`` draws the mean
-and 95 % bootstrap interval of several runs' curves, as the paper's figures 3 and 4 do.
+fraction against frames, and the final Pareto front of normalised team fitness. ``plot_seeds`` draws, for each
+group of runs, the mean and 95 % bootstrap interval of their curves, as the paper's figures 3 and 4 do.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import matplotlib
 
@@ -61,22 +61,26 @@ def plot_run(run_dir: str | os.PathLike, title: str | None = None) -> Path:
     return _save(fig, run_dir / "training.png")
 
 
-def plot_seeds(run_dirs: Sequence[str | os.PathLike], out: str | os.PathLike, label: str = "MOI-IM",
+def running_best(metrics: pd.DataFrame, frames: np.ndarray) -> np.ndarray:
+    """The best refined fraction seen up to each of ``frames`` (0 before the first generation) of one run's
+    ``metrics.csv``: the curve the paper's figures 3 and 4 plot, held constant between generations."""
+    best = np.maximum.accumulate(metrics["best_refined_fraction"].to_numpy())
+    idx = np.searchsorted(metrics["frames"].to_numpy(), frames, side="right") - 1
+    return np.where(idx >= 0, best[np.clip(idx, 0, None)], 0.0)
+
+
+def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.PathLike,
                n_points: int = 100) -> Path:
-    """Mean and 95 % bootstrap interval of the refined-fraction curves of ``run_dirs``, on a common grid of
-    frames (each run's curve is the running best, held constant between its generations)."""
-    curves = [pd.read_csv(Path(d) / "metrics.csv") for d in run_dirs]
-    end = min(c["frames"].iloc[-1] for c in curves)
+    """One curve per group (label -> run directories): the mean and 95 % bootstrap interval over its seeds of
+    :func:`running_best`, on a common grid of frames up to the shortest run."""
+    curves = {label: [pd.read_csv(Path(d) / "metrics.csv") for d in dirs] for label, dirs in groups.items()}
+    end = min(c["frames"].iloc[-1] for runs in curves.values() for c in runs)
     grid = np.linspace(0, end, n_points)
-    values = []
-    for c in curves:
-        best = np.maximum.accumulate(c["best_refined_fraction"].to_numpy())
-        idx = np.searchsorted(c["frames"].to_numpy(), grid, side="right") - 1
-        values.append(np.where(idx >= 0, best[np.clip(idx, 0, None)], 0.0))
-    mean, low, high = bootstrap_ci(np.array(values))
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    ax.plot(grid, 100 * mean, label=f"{label} ({len(curves)} seeds)")
-    ax.fill_between(grid, 100 * low, 100 * high, alpha=0.25)
+    for label, runs in curves.items():
+        mean, low, high = bootstrap_ci(np.array([running_best(c, grid) for c in runs]))
+        ax.plot(grid, 100 * mean, label=f"{label} ({len(runs)} seeds)")
+        ax.fill_between(grid, 100 * low, 100 * high, alpha=0.25)
     ax.set_xlabel("frames (environment steps)")
     ax.set_ylabel("ores refined by the best team (%)")
     ax.set_ylim(0, 100)
