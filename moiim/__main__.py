@@ -1,8 +1,13 @@
-"""Command line: ``python -m moiim train --preset paper-c3 --seed 0 --frames 1.5e6 --out runs/x [--resume]``."""
+"""Command line: ``python -m moiim train --preset paper-c3 --seed 0 --frames 1.5e6 --out runs/x [--resume]``.
+
+``--env presence_only=true`` (repeatable) overrides a field of the environment's config for the run
+(``TrainConfig.env_overrides``); values are read as JSON (``true``, ``3``, ``0.5``), anything else as a string.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -19,6 +24,16 @@ def _frames(text: str) -> int:
     return int(value)
 
 
+def _env_override(text: str) -> tuple[str, object]:
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"--env {text!r}: expected FIELD=VALUE, e.g. presence_only=true")
+    try:
+        return name, json.loads(value)
+    except json.JSONDecodeError:
+        return name, value
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m moiim", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -27,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--seed", type=int, default=None, help="default: 0")
     run.add_argument("--frames", type=_frames, default=None, help="total environment steps (default: the preset's)")
     run.add_argument("--device", default=None, help="torch device (default: the preset's, cpu)")
+    run.add_argument("--env", type=_env_override, action="append", default=[], metavar="FIELD=VALUE",
+                     help="override a field of the environment's config (repeatable), e.g. presence_only=true")
     run.add_argument("--out", type=Path, required=True, help="run directory")
     run.add_argument("--resume", action="store_true",
                      help="continue the run in --out from its last checkpoint (--frames may extend it)")
@@ -43,9 +60,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.frames is not None:
             config = config.replace(total_frames=args.frames)
         asked = make_train_config(args.preset or "paper-c3", seed=config.seed, device=config.device,
-                                  total_frames=config.total_frames)
+                                  total_frames=config.total_frames, env_overrides=config.env_overrides)
         conflicts = [f"--{name}" for name, differs in (
             ("preset", args.preset is not None and asked != config),
+            ("env", bool(args.env) and dict(args.env) != dict(config.env_overrides)),
             ("seed", args.seed is not None and args.seed != config.seed),
             ("device", args.device is not None and args.device != config.device)) if differs]
         if conflicts:
@@ -57,7 +75,12 @@ def main(argv: list[str] | None = None) -> int:
             overrides["total_frames"] = args.frames
         if args.device is not None:
             overrides["device"] = args.device
-        config = make_train_config(args.preset or "paper-c3", **overrides)
+        if args.env:
+            overrides["env_overrides"] = tuple(args.env)
+        try:
+            config = make_train_config(args.preset or "paper-c3", **overrides)
+        except ValueError as error:  # a bad --env names its field
+            parser.error(str(error))
     metrics = train(config, args.out, resume=args.resume, progress=not args.quiet)
     last = metrics.iloc[-1]
     print(f"{args.out}: {int(last['generation'])} generations, {int(last['frames'])} frames, "

@@ -121,6 +121,23 @@ def test_cli_resume_refuses_flags_that_contradict_the_stored_config(tmp_path, ca
     assert stop.value.code == 2 and "--seed" in capsys.readouterr().err
 
 
+def test_cli_env_overrides_are_parsed_validated_and_kept_on_resume(tmp_path, capsys):
+    from moiim.__main__ import _env_override, main
+
+    assert _env_override("presence_only=true") == ("presence_only", True)
+    assert _env_override("work_threshold=0.5") == ("work_threshold", 0.5)
+    assert _env_override("render_mode=rgb_array") == ("render_mode", "rgb_array")
+    for bad, words in ((["--env", "no_such_field=1"], "no_such_field"), (["--env", "presence_only"], "FIELD=VALUE")):
+        with pytest.raises(SystemExit) as stop:
+            main(["train", "--out", str(tmp_path / "new"), *bad])
+        assert stop.value.code == 2 and words in capsys.readouterr().err
+    write_json_atomic(tmp_path / "config.json",
+                      tiny_config(env_overrides=(("presence_only", True),)).to_dict())
+    with pytest.raises(SystemExit) as stop:
+        main(["train", "--out", str(tmp_path), "--resume", "--env", "presence_only=false"])
+    assert stop.value.code == 2 and "--env" in capsys.readouterr().err
+
+
 def _assert_shared(teams):
     for ids, classes in zip(teams.ids, teams.classes):
         for c in np.unique(classes):
