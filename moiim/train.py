@@ -45,6 +45,8 @@ from moiim.storage import load_checkpoint, save_checkpoint, write_csv_atomic, wr
 from moiim.teams import Teams, sample_teams
 
 CHECKPOINT = "checkpoint.pt"
+CHECKPOINT_FORMAT = 2
+"""Bumped whenever a checkpoint's content changes meaning (2: the islands record every slot a policy plays)."""
 
 
 class MOIIM:
@@ -207,6 +209,7 @@ class MOIIM:
     # -- checkpoints ---------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         return {
+            "format": CHECKPOINT_FORMAT,
             "config": self.config.to_dict(), "generation": self.generation, "frames": self.frames,
             "wall_seconds": self.wall_seconds, "w": torch.from_numpy(self.w.copy()),
             "period_credits": torch.from_numpy(self.period_credits.copy()),
@@ -266,6 +269,9 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
     checkpoint = out / CHECKPOINT
     if resume and checkpoint.exists():
         state = load_checkpoint(checkpoint)
+        if state.get("format", 1) != CHECKPOINT_FORMAT:
+            raise ValueError(f"--resume: {checkpoint} has checkpoint format {state.get('format', 1)}, this version "
+                             f"reads format {CHECKPOINT_FORMAT}; start the run again in a new directory")
         stored = TrainConfig.from_dict(state["config"])
         if stored.replace(total_frames=config.total_frames) != config:
             raise ValueError(f"--resume: {checkpoint} was written by another config; its config.json is the one "

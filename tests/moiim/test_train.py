@@ -112,6 +112,18 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path):
     assert (killed / "lineage.csv").read_bytes() == (tmp_path / "reference" / "lineage.csv").read_bytes()
 
 
+def test_resume_refuses_a_checkpoint_of_another_format(tmp_path):
+    from moiim.storage import save_checkpoint
+
+    config = tiny_config(total_frames=2 * FRAMES_PER_GENERATION)
+    train(config, tmp_path, progress=False)
+    state = load_checkpoint(tmp_path / "checkpoint.pt")
+    del state["format"]  # as written before formats were numbered
+    save_checkpoint(tmp_path / "checkpoint.pt", state)
+    with pytest.raises(ValueError, match="checkpoint format 1"):
+        train(config.replace(total_frames=3 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
+
+
 def test_cli_resume_refuses_flags_that_contradict_the_stored_config(tmp_path, capsys):
     from moiim.__main__ import main
 
