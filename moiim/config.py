@@ -23,10 +23,9 @@ from typing import Any, Mapping
 
 from moiim.autoencoder import AutoencoderConfig
 from moiim.ddpg import DDPGConfig
-from moiim.novelty_es import ESConfig
-
-from moiim.sampling import STRATEGIES as SAMPLING_STRATEGIES
 from moiim.mainland import CROSSOVERS
+from moiim.novelty_es import ESConfig
+from moiim.sampling import STRATEGIES as SAMPLING_STRATEGIES
 
 _NESTED = {"autoencoder": AutoencoderConfig, "es": ESConfig, "ddpg": DDPGConfig}
 

@@ -21,7 +21,8 @@ objectives **maximised**) and hands it here with the teams. :func:`next_generati
        flat vectors;
      - ``crossover="team"``: one-point over the team's list of ``n`` policies: a cut uniform in ``1..n-1``, and
        the head or the tail (probability 1/2 each) takes the partners, whole; the other side keeps ``t_y``'s
-       policies (with ``n = 1``, the partner is taken with probability 1/2). A good elite's policies then reach its children intact, and mutation makes near copies;
+       policies (with ``n = 1``, the partner is taken with probability 1/2). A good elite's policies then reach
+       its children intact, and mutation makes near copies;
    * mutation: each policy that crossover left in the new team (one per distinct policy of ``t_y``), with
      probability ``m_p``, perturbs ``round(m_f * D)`` distinct weights ``w`` by ``N(0, (std_scale * |w|)^2)``
      (paper 4.2.2; SPEC 3 [A], as MERL);

@@ -269,9 +269,10 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
     checkpoint = out / CHECKPOINT
     if resume and checkpoint.exists():
         state = load_checkpoint(checkpoint)
-        if state.get("format", 1) != CHECKPOINT_FORMAT:
-            raise ValueError(f"--resume: {checkpoint} has checkpoint format {state.get('format', 1)}, this version "
-                             f"reads format {CHECKPOINT_FORMAT}; start the run again in a new directory")
+        written = state.get("format", 1)  # checkpoints before formats were numbered are format 1
+        if written != CHECKPOINT_FORMAT:
+            raise ValueError(f"--resume: {checkpoint} has checkpoint format {written}, this version reads format "
+                             f"{CHECKPOINT_FORMAT}; start the run again in a new directory")
         stored = TrainConfig.from_dict(state["config"])
         if stored.replace(total_frames=config.total_frames) != config:
             raise ValueError(f"--resume: {checkpoint} was written by another config; its config.json is the one "
