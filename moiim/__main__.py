@@ -34,6 +34,17 @@ def _env_override(text: str) -> tuple[str, object]:
         return name, value
 
 
+def _with_env(parser: argparse.ArgumentParser, config, env: list[tuple[str, object]]):
+    """``config`` with the ``--env`` overrides (normalised and validated by ``TrainConfig``); a bad one is a
+    usage error naming its field."""
+    if not env:
+        return config
+    try:
+        return config.replace(env_overrides=tuple(env))
+    except ValueError as error:
+        parser.error(str(error))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m moiim", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -63,7 +74,8 @@ def main(argv: list[str] | None = None) -> int:
                                   total_frames=config.total_frames, env_overrides=config.env_overrides)
         conflicts = [f"--{name}" for name, differs in (
             ("preset", args.preset is not None and asked != config),
-            ("env", bool(args.env) and dict(args.env) != dict(config.env_overrides)),
+            ("env", bool(args.env) and dict(_with_env(parser, config, args.env).env_overrides)
+             != dict(config.env_overrides)),
             ("seed", args.seed is not None and args.seed != config.seed),
             ("device", args.device is not None and args.device != config.device)) if differs]
         if conflicts:
@@ -75,12 +87,7 @@ def main(argv: list[str] | None = None) -> int:
             overrides["total_frames"] = args.frames
         if args.device is not None:
             overrides["device"] = args.device
-        if args.env:
-            overrides["env_overrides"] = tuple(args.env)
-        try:
-            config = make_train_config(args.preset or "paper-c3", **overrides)
-        except ValueError as error:  # a bad --env names its field
-            parser.error(str(error))
+        config = _with_env(parser, make_train_config(args.preset or "paper-c3", **overrides), args.env)
     metrics = train(config, args.out, resume=args.resume, progress=not args.quiet)
     last = metrics.iloc[-1]
     print(f"{args.out}: {int(last['generation'])} generations, {int(last['frames'])} frames, "

@@ -148,6 +148,11 @@ def test_cli_env_overrides_are_parsed_validated_and_kept_on_resume(tmp_path, cap
     with pytest.raises(SystemExit) as stop:
         main(["train", "--out", str(tmp_path), "--resume", "--env", "presence_only=false"])
     assert stop.value.code == 2 and "--env" in capsys.readouterr().err
+    # the same overrides, written as JSON (a list for a tuple field), are not a conflict
+    same = tmp_path / "same"
+    write_json_atomic(same / "config.json", tiny_config(env_overrides=(("composition", (6, 5, 5)),)).to_dict())
+    assert main(["train", "--out", str(same), "--resume", "--env", "composition=[6,5,5]", "--frames", "200",
+                 "--quiet"]) == 0
 
 
 def _assert_shared(teams):
