@@ -85,5 +85,5 @@ def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.
     ax.set_ylabel("ores refined by the best team (%)")
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize="small")
     return _save(fig, Path(out))

@@ -34,19 +34,22 @@ def nearest_neighbour_tours(ore_positions: np.ndarray) -> np.ndarray:
     return tours
 
 
-def play_tours(config: MiningConfig, layout: Layout, tours: np.ndarray) -> np.ndarray:
-    """Play every tour as one episode; return the number of ores each refines, ``(B,)``."""
+def play_tours(config: MiningConfig, layout: Layout, tours: np.ndarray) -> tuple[np.ndarray, torch.Tensor]:
+    """Play every tour as one episode; return the ores each refines ``(B,)`` and every agent's actions
+    ``(T, B, S, 3)`` (``docs/analysis/clock_actors.py`` plays them back)."""
     batch = len(tours)
     engine = BatchedMiningEngine(config, [layout] * batch, dtype=torch.float64)
     engine.reset()
     tours_t, rows = torch.as_tensor(tours), torch.arange(batch)
+    actions = torch.empty(config.max_steps, batch, layout.n_agents, 3, dtype=torch.float64)
     for t in range(config.max_steps):
         refined_in_order = torch.gather(engine.stages == REFINED, 1, tours_t)
         current = (~refined_in_order).to(torch.int64).argmax(dim=1)  # the tour's first ore not refined
         target = engine.ore_positions[rows, tours_t[rows, current]]  # (B, 2)
         move = ((target[:, None, :] - engine.positions) / config.max_speed).clamp(-1.0, 1.0)
-        engine.step(torch.cat([move, torch.ones_like(move[..., :1])], dim=2))  # and work every step
-    return (engine.stages == REFINED).sum(dim=1).numpy()
+        actions[t] = torch.cat([move, torch.ones_like(move[..., :1])], dim=2)  # and work every step
+        engine.step(actions[t])
+    return (engine.stages == REFINED).sum(dim=1).numpy(), actions
 
 
 def main() -> None:
@@ -59,7 +62,7 @@ def main() -> None:
     for seed in args.seeds:
         config = make_config(args.preset, layout_seed=seed, presence_only=args.presence_only)
         layout = layout_for_seed(config)
-        refined = play_tours(config, layout, nearest_neighbour_tours(np.asarray(layout.ore_positions)))
+        refined, _ = play_tours(config, layout, nearest_neighbour_tours(np.asarray(layout.ore_positions)))
         counts.append(int(refined.max()))
     n_ores = make_config(args.preset).n_ores
     print(f"best nearest-neighbour convoy tour, layouts {args.seeds}: {counts} of {n_ores} ores refined "
