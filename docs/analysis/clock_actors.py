@@ -35,9 +35,9 @@ CLOCK = 20  # the index of t / T in the patched observation
 def clock_actor(actions: torch.Tensor) -> torch.Tensor:
     """The flat vector of an actor that plays ``actions (T, 3)`` at steps ``0 .. T-1`` from ``t / T`` alone."""
     steps = actions.shape[0]
-    pre_tanh = torch.atanh(actions.double().clamp(-1 + 1e-9, 1 - 1e-9))  # (T, 3)
+    pre_tanh = torch.atanh(actions.double().clamp(-1 + 1e-9, 1 - 1e-9))  # (T, ACT_DIM)
     slopes = torch.diff(pre_tanh, dim=0) * steps  # slope on [j/T, (j+1)/T]
-    kinks = torch.diff(slopes, dim=0, prepend=torch.zeros(1, 3, dtype=torch.float64))  # slope change at hinge j
+    kinks = torch.diff(slopes, dim=0, prepend=torch.zeros_like(slopes[:1]))  # slope change at hinge j
     actor = Actor().double()
     first, second, third, out = [m for m in actor.net if isinstance(m, torch.nn.Linear)]
     hinges = steps - 1

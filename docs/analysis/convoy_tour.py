@@ -15,7 +15,7 @@ import argparse
 import numpy as np
 import torch
 
-from mining_env.config import REFINED, Layout, MiningConfig, layout_for_seed, make_config
+from mining_env.config import ACT_DIM, REFINED, Layout, MiningConfig, layout_for_seed, make_config
 from mining_env.engine import BatchedMiningEngine
 
 
@@ -41,7 +41,7 @@ def play_tours(config: MiningConfig, layout: Layout, tours: np.ndarray) -> tuple
     engine = BatchedMiningEngine(config, [layout] * batch, dtype=torch.float64)
     engine.reset()
     tours_t, rows = torch.as_tensor(tours), torch.arange(batch)
-    actions = torch.empty(config.max_steps, batch, layout.n_agents, 3, dtype=torch.float64)
+    actions = torch.empty(config.max_steps, batch, layout.n_agents, ACT_DIM, dtype=torch.float64)
     for t in range(config.max_steps):
         refined_in_order = torch.gather(engine.stages == REFINED, 1, tours_t)
         current = (~refined_in_order).to(torch.int64).argmax(dim=1)  # the tour's first ore not refined

@@ -15,7 +15,7 @@ import argparse
 import numpy as np
 import torch
 
-from mining_env.config import layout_for_seed, make_config
+from mining_env.config import N_CLASSES, layout_for_seed, make_config
 from mining_env.engine import BatchedMiningEngine, rollout
 from moiim.policy import PolicyStack, random_vectors
 
@@ -25,7 +25,7 @@ def motion(preset: str, seed: int, scale: float, n_teams: int) -> dict[str, floa
     layout = layout_for_seed(config)
     classes = np.asarray(layout.agent_classes)
     generator = torch.Generator().manual_seed(seed)
-    per_class = [random_vectors(n_teams, generator, scale=scale) for _ in range(3)]
+    per_class = [random_vectors(n_teams, generator, scale=scale) for _ in range(N_CLASSES)]
     vectors = torch.stack([per_class[c] for c in classes], dim=1).flatten(0, 1)  # team-major (B * S, D)
     engine = BatchedMiningEngine(config, [layout] * n_teams)
     result = rollout(engine, PolicyStack.from_vectors(vectors).act_teams, record=True)
