@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
 
 import torch
 
-from moiim.config import PRESETS, make_train_config
+from moiim.config import PRESETS, RUN_CONTROL_FIELDS, make_train_config
 from moiim.train import load_config, train
 
 
@@ -37,10 +38,13 @@ def _env_override(text: str) -> tuple[str, object]:
 def _with_env(parser: argparse.ArgumentParser, config, env: list[tuple[str, object]]):
     """``config`` with the ``--env`` overrides (normalised and validated by ``TrainConfig``); a bad one is a
     usage error naming its field."""
-    if not env:
-        return config
+    return _validated(parser, config, {"env_overrides": tuple(env)}) if env else config
+
+
+def _validated(parser: argparse.ArgumentParser, config, changes: dict):
+    """``config`` with ``changes``; a value ``TrainConfig`` rejects is a usage error naming its field."""
     try:
-        return config.replace(env_overrides=tuple(env))
+        return config.replace(**changes)
     except ValueError as error:
         parser.error(str(error))
 
@@ -51,13 +55,22 @@ def main(argv: list[str] | None = None) -> int:
     run = commands.add_parser("train", help="train MOI-IM and write a run directory")
     run.add_argument("--preset", choices=sorted(PRESETS), default=None, help="default: paper-c3")
     run.add_argument("--seed", type=int, default=None, help="default: 0")
-    run.add_argument("--frames", type=_frames, default=None, help="total environment steps (default: the preset's)")
+    run.add_argument("--frames", type=_frames, default=None,
+                     help="total environment steps (default: the preset's); a run ends at the end of the "
+                          "generation that reaches them, so it may run up to one generation past")
     run.add_argument("--device", default=None, help="torch device (default: the preset's, cpu)")
     run.add_argument("--env", type=_env_override, action="append", default=[], metavar="FIELD=VALUE",
                      help="override a field of the environment's config (repeatable), e.g. presence_only=true")
     run.add_argument("--out", type=Path, required=True, help="run directory")
     run.add_argument("--resume", action="store_true",
-                     help="continue the run in --out from its last checkpoint (--frames may extend it)")
+                     help="continue the run in --out from its last checkpoint (--frames may extend it); "
+                          "says what it resumed from, or that it found no checkpoint and starts afresh")
+    run.add_argument("--checkpoint-every", type=int, default=None, metavar="GENERATIONS",
+                     help="checkpoint every this many generations (default: the preset's, 50; a generation is "
+                          "about 2,200 frames on paper-c3)")
+    run.add_argument("--checkpoint-minutes", type=float, default=None, metavar="MINUTES",
+                     help="also checkpoint once this much wall time has passed since the last checkpoint "
+                          "(default: the preset's, 5; 0: off)")
     run.add_argument("--threads", type=int, default=1,
                      help="torch threads (default 1: runs scale by running seeds side by side)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -66,12 +79,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--threads {args.threads}: expected an integer >= 1")
     torch.set_num_threads(args.threads)
 
+    run_control = {name: value for name, value in (
+        ("total_frames", args.frames), ("checkpoint_every", args.checkpoint_every),
+        ("checkpoint_minutes", args.checkpoint_minutes)) if value is not None}
     if args.resume and (args.out / "config.json").exists():
-        config = load_config(args.out)
-        if args.frames is not None:
-            config = config.replace(total_frames=args.frames)
+        config = _validated(parser, load_config(args.out), run_control)
         asked = make_train_config(args.preset or "paper-c3", seed=config.seed, device=config.device,
-                                  total_frames=config.total_frames, env_overrides=config.env_overrides)
+                                  env_overrides=config.env_overrides,
+                                  **{name: getattr(config, name) for name in RUN_CONTROL_FIELDS})
         conflicts = [f"--{name}" for name, differs in (
             ("preset", args.preset is not None and asked != config),
             ("env", bool(args.env) and dict(_with_env(parser, config, args.env).env_overrides)
@@ -80,18 +95,20 @@ def main(argv: list[str] | None = None) -> int:
             ("device", args.device is not None and args.device != config.device)) if differs]
         if conflicts:
             parser.error(f"--resume continues the run in {args.out} as its config.json says; "
-                         f"{', '.join(conflicts)} differ from it (only --frames may change, to extend the run)")
+                         f"{', '.join(conflicts)} differ from it (only --frames and the checkpoint options may "
+                         "change)")
     else:
-        overrides = {"seed": 0 if args.seed is None else args.seed}
-        if args.frames is not None:
-            overrides["total_frames"] = args.frames
+        overrides = {"seed": 0 if args.seed is None else args.seed, **run_control}
         if args.device is not None:
             overrides["device"] = args.device
-        config = _with_env(parser, make_train_config(args.preset or "paper-c3", **overrides), args.env)
+        config = _with_env(parser, _validated(parser, make_train_config(args.preset or "paper-c3"), overrides),
+                           args.env)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
     metrics = train(config, args.out, resume=args.resume, progress=not args.quiet)
     last = metrics.iloc[-1]
-    print(f"{args.out}: {int(last['generation'])} generations, {int(last['frames'])} frames, "
-          f"best refined {100 * metrics['best_refined_fraction'].max():.1f} %, hypervolume {last['hypervolume']:.3f}, "
+    print(f"{args.out}: {int(last['generation'])} generations, {int(last['frames'])} frames (asked "
+          f"{config.total_frames}: a run ends at a whole generation), best refined "
+          f"{100 * metrics['best_refined_fraction'].max():.1f} %, hypervolume {last['hypervolume']:.3f}, "
           f"{last['wall_seconds']:.0f} s")
     return 0
 

@@ -50,8 +50,12 @@ class TrainConfig:
     device: str = "cpu"
     """Torch device of the engine and the learners."""
     checkpoint_every: int = 50
-    """Write a checkpoint every this many generations (and at the end). A checkpoint holds the buffers and every
-    behaviour summary of the novelty archive: about 240 MB at 1.5 M frames on ``paper-c3``."""
+    """Write a checkpoint every this many generations (and at the end). A generation is about 2,200 frames on
+    ``paper-c3``. A checkpoint holds the buffers and every behaviour summary of the novelty archive: about 240 MB
+    at 1.5 M frames on ``paper-c3``."""
+    checkpoint_minutes: float = 5.0
+    """Also write a checkpoint at the end of the first generation that ends this many minutes of wall time after
+    the last checkpoint, so that a killed run loses at most that much work whatever its speed (``0``: off)."""
 
     # -- mainland (alg. 3) -----------------------------------------------------------------------------------
     population_size: int = 20
@@ -143,6 +147,9 @@ class TrainConfig:
         for name in ("mutation_prob", "mutation_fraction"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 _fail(name, getattr(self, name), "expected a probability in [0, 1]")
+        if isinstance(self.checkpoint_minutes, bool) or not isinstance(self.checkpoint_minutes, (int, float)) \
+                or not 0 <= self.checkpoint_minutes < math.inf:
+            _fail("checkpoint_minutes", self.checkpoint_minutes, "expected a finite number >= 0 (0: off)")
         if isinstance(self.init_scale, bool) or not isinstance(self.init_scale, (int, float)) \
                 or not 0 < self.init_scale < math.inf:
             _fail("init_scale", self.init_scale, "expected a finite number > 0")
@@ -179,6 +186,11 @@ class TrainConfig:
     def replace(self, **changes: Any) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
 
+    def resumable_as(self, other: "TrainConfig") -> bool:
+        """Whether a run of this config may be continued under ``other``: equal but for the fields that steer
+        the run without changing what it computes (:data:`RUN_CONTROL_FIELDS`)."""
+        return self.replace(**{name: getattr(other, name) for name in RUN_CONTROL_FIELDS}) == other
+
     def to_dict(self) -> dict[str, Any]:
         values = dataclasses.asdict(self)
         values["env_overrides"] = dict(self.env_overrides)
@@ -199,6 +211,10 @@ class TrainConfig:
         return cls(**values)
 
 
+RUN_CONTROL_FIELDS = ("total_frames", "checkpoint_every", "checkpoint_minutes")
+"""What ``--resume`` may change: how long the run goes on and how often it checkpoints. A resumed run computes
+the same generations whatever these are."""
+
 _SHARED = dict(shared_class_policy=True, crossover="team", init_scale=10.0)
 
 PRESETS: dict[str, TrainConfig] = {
@@ -206,14 +222,15 @@ PRESETS: dict[str, TrainConfig] = {
     "paper-c4": TrainConfig(env_preset="c4", total_frames=1_500_000),
     "shared-c3": TrainConfig(env_preset="c3", total_frames=1_500_000, **_SHARED),
     "shared-c4": TrainConfig(env_preset="c4", total_frames=1_500_000, **_SHARED),
-    "demo": TrainConfig(env_preset="c3", total_frames=250_000),
+    "demo": TrainConfig(env_preset="c3", total_frames=250_000, checkpoint_every=10),
 }
 """``paper-c3`` / ``paper-c4``: the paper's section 4.2 values where it gives them, and SPEC's choices elsewhere.
 ``shared-c3`` / ``shared-c4``: the same, with three [A] choices that let a team meet the coupling: one policy per
 class per team (``shared_class_policy``), a crossover that hands the elite's policies on whole
 (``crossover="team"``), and initial actors that move (``init_scale=10``). The README's Status gives what each
 preset measured.
-``demo``: ``paper-c3`` for 250 k frames, about two minutes on one core (``make demo``)."""
+``demo``: ``paper-c3`` for 250 k frames, about two minutes on one core (``make demo``), checkpointed every 10
+generations so that a killed demo resumes."""
 
 
 def make_train_config(preset: str, **overrides: Any) -> TrainConfig:

@@ -22,6 +22,7 @@ and its parents), ``checkpoint.pt`` and ``training.png``. All are written atomic
 from __future__ import annotations
 
 import json
+import logging
 import time
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,7 @@ from tqdm import tqdm
 from leaderboard.metrics import hypervolume, pareto_front
 from mining_env.config import CLASS_NAMES, N_CLASSES, layout_for_seed
 from moiim.composition import softmax, update_weights
-from moiim.config import TrainConfig
+from moiim.config import RUN_CONTROL_FIELDS, TrainConfig
 from moiim.evaluation import Evaluation, TeamEvaluator
 from moiim.island import Island
 from moiim.mainland import next_generation
@@ -43,6 +44,8 @@ from moiim.policy import n_parameters, random_vectors
 from moiim.registry import PolicyRegistry
 from moiim.storage import load_checkpoint, save_checkpoint, write_csv_atomic, write_json_atomic
 from moiim.teams import Teams, sample_teams
+
+_log = logging.getLogger("moiim")
 
 CHECKPOINT = "checkpoint.pt"
 CHECKPOINT_FORMAT = 2
@@ -262,11 +265,16 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
           max_generations: int | None = None) -> pd.DataFrame:
     """Run MOI-IM until ``config.total_frames`` frames, writing into ``out``; returns the metrics.
 
-    ``resume=True`` continues from ``out/checkpoint.pt``, whose config must equal ``config`` but for
-    ``total_frames`` (a finished run can be extended); ``max_generations`` stops early, as a kill would.
+    A run stops at the end of the first generation that reaches ``total_frames``, so it may run a little past it.
+    ``resume=True`` continues from ``out/checkpoint.pt``, whose config must equal ``config`` but for the
+    run-control fields (``moiim.config.RUN_CONTROL_FIELDS``: a finished run can be extended); without a
+    checkpoint it starts afresh. Either way it logs (``logging``, logger ``moiim``) where it starts from.
+    ``max_generations`` stops early, as a kill would.
     """
     out = Path(out)
     checkpoint = out / CHECKPOINT
+    if resume and not checkpoint.exists():
+        _log.info("--resume: no checkpoint in %s yet; starting the run afresh from generation 0", out)
     if resume and checkpoint.exists():
         state = load_checkpoint(checkpoint)
         written = state.get("format", 1)  # checkpoints before formats were numbered are format 1
@@ -274,12 +282,14 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
             raise ValueError(f"--resume: {checkpoint} has checkpoint format {written}, this version reads format "
                              f"{CHECKPOINT_FORMAT}; start the run again in a new directory")
         stored = TrainConfig.from_dict(state["config"])
-        if stored.replace(total_frames=config.total_frames) != config:
+        if not stored.resumable_as(config):
             raise ValueError(f"--resume: {checkpoint} was written by another config; its config.json is the one "
-                             "to resume with (only total_frames may change)")
+                             f"to resume with (only {', '.join(RUN_CONTROL_FIELDS)} may change)")
         state["config"] = config.to_dict()
         write_json_atomic(out / "config.json", config.to_dict())
         run = MOIIM.from_state_dict(state)
+        _log.info("--resume: continuing %s from its checkpoint at generation %d, %d frames", out, run.generation,
+                  run.frames)
     else:
         if (out / "metrics.csv").exists() and not resume:
             raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
@@ -293,7 +303,7 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
 
     bar = tqdm(total=config.total_frames, initial=min(run.frames, config.total_frames), unit="frame",
                unit_scale=True, disable=not progress, dynamic_ncols=True)
-    done = 0
+    done, last_checkpoint = 0, time.monotonic()
     while run.frames < config.total_frames and (max_generations is None or done < max_generations):
         started, frames_before = time.perf_counter(), run.frames
         generation = run.mainland_generation()                          # alg. 2 line 10, alg. 3
@@ -307,8 +317,11 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
         bar.update(min(run.frames, config.total_frames) - min(frames_before, config.total_frames))
         bar.set_postfix(gen=run.generation, best=f"{row['best_refined_fraction']:.2f}",
                         hv=f"{row['hypervolume']:.3f}")
-        if run.generation % config.checkpoint_every == 0:
+        minutes = (time.monotonic() - last_checkpoint) / 60
+        overdue = 0 < config.checkpoint_minutes <= minutes
+        if run.generation % config.checkpoint_every == 0 or overdue:
             save_checkpoint(checkpoint, run.state_dict())
+            last_checkpoint = time.monotonic()
         _write_outputs(run, out, final=False)
     bar.close()
     save_checkpoint(checkpoint, run.state_dict())

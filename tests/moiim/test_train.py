@@ -1,6 +1,7 @@
 """The MOI-IM loop on the real engine: seeded bit-identity, resume after a SIGKILL, the run directory."""
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -86,27 +87,36 @@ def test_refuses_to_overwrite_or_resume_another_config(tmp_path):
     assert len(pd.read_csv(tmp_path / "pareto_front.csv")) >= 1
 
 
-def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path):
-    config = tiny_config(total_frames=30 * FRAMES_PER_GENERATION)
-    reference = train(config, tmp_path / "reference", progress=False)
+CLI_ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
-    killed = tmp_path / "killed"
-    write_json_atomic(killed / "config.json", config.to_dict())
-    command = [sys.executable, "-m", "moiim", "train", "--out", str(killed), "--resume", "--quiet"]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    process = subprocess.Popen(command, env=env, cwd=ROOT)
+
+def kill_after_rows(config, out: Path, rows: int, *flags: str) -> list[str]:
+    """Start ``python -m moiim train --resume`` on ``config`` in ``out``, SIGKILL it once ``metrics.csv`` has
+    ``rows`` rows; returns the command, to resume it with."""
+    write_json_atomic(out / "config.json", config.to_dict())
+    command = [sys.executable, "-m", "moiim", "train", "--out", str(out), "--resume", "--quiet", *flags]
+    process = subprocess.Popen(command, env=CLI_ENV, cwd=ROOT)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and process.poll() is None:
-        if (killed / "metrics.csv").exists() and len(pd.read_csv(killed / "metrics.csv")) >= 4:
+        if (out / "metrics.csv").exists() and len(pd.read_csv(out / "metrics.csv")) >= rows:
             break
         time.sleep(0.05)
     assert process.poll() is None, "the run ended before it could be killed"
     process.send_signal(signal.SIGKILL)
     process.wait()
+    return command
+
+
+def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path):
+    config = tiny_config(total_frames=30 * FRAMES_PER_GENERATION)
+    reference = train(config, tmp_path / "reference", progress=False)
+
+    killed = tmp_path / "killed"
+    command = kill_after_rows(config, killed, 4)
     rows_at_kill = len(pd.read_csv(killed / "metrics.csv"))
     assert 4 <= rows_at_kill < len(reference)
 
-    subprocess.run(command, env=env, cwd=ROOT, check=True, timeout=300)
+    subprocess.run(command, env=CLI_ENV, cwd=ROOT, check=True, timeout=300)
     resumed = pd.read_csv(killed / "metrics.csv")
     pd.testing.assert_frame_equal(comparable(resumed), comparable(reference), check_dtype=False)
     assert (killed / "lineage.csv").read_bytes() == (tmp_path / "reference" / "lineage.csv").read_bytes()
@@ -122,6 +132,53 @@ def test_resume_refuses_a_checkpoint_of_another_format(tmp_path):
     save_checkpoint(tmp_path / "checkpoint.pt", state)
     with pytest.raises(ValueError, match="checkpoint format 1"):
         train(config.replace(total_frames=3 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
+
+
+def test_a_checkpoint_is_written_once_its_wall_time_period_has_passed(tmp_path):
+    # Generation checkpoints never come in these runs; only the wall-time one can leave a checkpoint behind.
+    config = tiny_config(total_frames=30 * FRAMES_PER_GENERATION, checkpoint_every=1000)
+    kill_after_rows(config.replace(checkpoint_minutes=1e-6), tmp_path / "timed", 4)
+    assert load_checkpoint(tmp_path / "timed" / "checkpoint.pt")["generation"] >= 3
+    kill_after_rows(config.replace(checkpoint_minutes=0), tmp_path / "off", 4)
+    assert not (tmp_path / "off" / "checkpoint.pt").exists()
+
+
+def test_resume_says_where_it_starts_from(tmp_path, caplog):
+    config = tiny_config(total_frames=2 * FRAMES_PER_GENERATION)
+    with caplog.at_level("INFO", logger="moiim"):
+        train(config, tmp_path, resume=True, progress=False)
+    assert "no checkpoint" in caplog.text and "afresh" in caplog.text
+    stored = load_checkpoint(tmp_path / "checkpoint.pt")
+    caplog.clear()
+    with caplog.at_level("INFO", logger="moiim"):
+        train(config.replace(total_frames=3 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
+    assert f"from its checkpoint at generation {stored['generation']}, {stored['frames']} frames" in caplog.text
+
+
+def test_resume_may_change_how_often_a_run_checkpoints(tmp_path):
+    config = tiny_config(total_frames=2 * FRAMES_PER_GENERATION)
+    train(config, tmp_path, progress=False)
+    changed = config.replace(total_frames=3 * FRAMES_PER_GENERATION, checkpoint_every=7, checkpoint_minutes=0.5)
+    train(changed, tmp_path, resume=True, progress=False)
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["config"]["checkpoint_every"] == 7
+
+
+def test_cli_sets_the_checkpoint_period_and_says_a_run_ends_at_a_whole_generation(tmp_path, capsys):
+    from moiim.__main__ import main
+
+    write_json_atomic(tmp_path / "config.json", tiny_config().to_dict())
+    assert main(["train", "--out", str(tmp_path), "--resume", "--frames", "500", "--checkpoint-every", "3",
+                 "--checkpoint-minutes", "0", "--quiet"]) == 0
+    stored = load_checkpoint(tmp_path / "checkpoint.pt")["config"]
+    assert (stored["checkpoint_every"], stored["checkpoint_minutes"]) == (3, 0)
+    summary = re.search(r"(\d+) frames \(asked 500: a run ends at a whole generation\)", capsys.readouterr().out)
+    assert summary and int(summary.group(1)) > 500
+    with pytest.raises(SystemExit) as stop:
+        main(["train", "--out", str(tmp_path / "bad"), "--checkpoint-minutes", "-1"])
+    assert stop.value.code == 2 and "checkpoint_minutes" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    assert "it may run up to one generation past" in " ".join(capsys.readouterr().out.split())
 
 
 def test_cli_resume_refuses_flags_that_contradict_the_stored_config(tmp_path, capsys):
