@@ -43,10 +43,16 @@ def _front_axes(ax: plt.Axes, front: pd.DataFrame, label: str | None = None, **s
 
 
 def plot_run(run_dir: str | os.PathLike, title: str | None = None) -> Path:
-    """Write ``run_dir/training.png`` from ``metrics.csv`` (and ``pareto_front.csv`` where it exists)."""
+    """Write ``run_dir/training.png`` from ``metrics.csv`` (and ``pareto_front.csv`` where it exists); a run with
+    island diagnostics (``islands.csv``, ``moiim.diagnostics``) gets a second row: the share of elite slots the
+    islands' policies hold, and how far ES products move from their parents."""
     run_dir = Path(run_dir)
     metrics = pd.read_csv(run_dir / "metrics.csv")
-    fig, (curve, front_ax) = plt.subplots(1, 2, figsize=(10, 4))
+    islands_path = run_dir / "islands.csv"
+    islands = pd.read_csv(islands_path) if islands_path.exists() else pd.DataFrame()
+    rows = 2 if len(islands) else 1
+    fig, axes = plt.subplots(rows, 2, figsize=(10, 4 * rows), squeeze=False)
+    (curve, front_ax) = axes[0]
     curve.plot(metrics["frames"], 100 * metrics["best_refined_fraction"], color="C0")
     curve.set_xlabel("frames (environment steps)")
     curve.set_ylabel("ores refined by the best team (%)")
@@ -57,8 +63,32 @@ def plot_run(run_dir: str | os.PathLike, title: str | None = None) -> Path:
         _front_axes(front_ax, pd.read_csv(front_path), color="C1")
     front_ax.set_title(f"Pareto front (hypervolume {metrics['hypervolume'].iloc[-1]:.3f})")
     front_ax.grid(alpha=0.3)
+    if len(islands):
+        _island_axes(axes[1], metrics, islands)
     fig.suptitle(title or run_dir.name)
     return _save(fig, run_dir / "training.png")
+
+
+def _island_axes(axes: Sequence[plt.Axes], metrics: pd.DataFrame, islands: pd.DataFrame) -> None:
+    share, change = axes
+    for column, label in (("elite_slots_island", "island products"),
+                          ("elite_slots_island_lineage", "island products and descendants")):
+        if column in metrics:
+            share.plot(metrics["frames"], 100 * metrics[column], label=label)
+    share.set_xlabel("frames (environment steps)")
+    share.set_ylabel("elite teams' slots (%)")
+    share.set_ylim(0, 100)
+    share.legend(fontsize="small")
+    share.grid(alpha=0.3)
+    for i, (name, rows) in enumerate(islands.groupby("class", sort=False)):
+        change.plot(rows["frames"], rows["es_action_change"], color=f"C{i}", label=f"{name}: ES product")
+        change.plot(rows["frames"], rows["mutation_action_change"], color=f"C{i}", ls=":",
+                    label=f"{name}: one mutation")
+    change.set_yscale("log")
+    change.set_xlabel("frames (environment steps)")
+    change.set_ylabel("mean |action change| from the parent")
+    change.legend(fontsize="x-small", ncol=2)
+    change.grid(alpha=0.3)
 
 
 def running_best(metrics: pd.DataFrame, frames: np.ndarray) -> np.ndarray:

@@ -145,6 +145,12 @@ class TrajectoryBuffer:
         order = self._order()
         return Trajectories(*(self._data[name][order] for name in _FIELDS))
 
+    def recent_states(self, n: int) -> torch.Tensor:
+        """The observations ``(<= n, 20)`` of the newest trajectories, newest first: a state set that needs no
+        random draw (the islands' diagnostics compare policies' actions on it)."""
+        newest = self._order().flip(0)[:-(-n // self.horizon)]
+        return self._data["obs"][newest].reshape(-1, self._data["obs"].shape[-1])[:n]
+
     def sample(self, n: int, generator: torch.Generator) -> Transitions:
         """``n`` transitions drawn uniformly with replacement from all ``len(self) * horizon`` stored ones."""
         if self._size == 0:

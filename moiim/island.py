@@ -26,14 +26,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from mining_env.config import MiningConfig
+from mining_env.config import CLASS_NAMES, MiningConfig
 from moiim.archives import EliteArchive, NoveltyArchive
 from moiim.autoencoder import BehaviourAutoencoder
 from moiim.buffers import TrajectoryBuffer
 from moiim.config import TrainConfig
 from moiim.ddpg import DDPGLearner
+from moiim.diagnostics import PROBE_STATES, action_change
 from moiim.evaluation import TeamEvaluator
-from moiim.novelty_es import es_step
+from moiim.mainland import mutate
+from moiim.novelty_es import es_step, knn_novelty
 from moiim.registry import PolicyRegistry
 from moiim.sampling import sample_parent
 from moiim.teams import Teams
@@ -111,21 +113,22 @@ class Island:
         self.es_team = self._teams[self.es_parent]
 
     def _play_in_es_team(self, vectors: torch.Tensor, evaluator: TeamEvaluator
-                         ) -> tuple[torch.Tensor, torch.Tensor, int]:
+                         ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
         """Roll ``vectors`` out in the ES parent's place in its team (every slot the parent plays, so that a shared
-        team stays shared): the trajectories ``next_obs``, ``actions`` of the first of those slots, and the frames
-        used."""
+        team stays shared): the trajectories ``next_obs``, ``actions`` of the first of those slots, each vector's
+        mean class utility per agent-step over its slots, and the frames used."""
         classes, team, slots = self.es_team
         batch = team.unsqueeze(0).repeat(len(vectors), 1, 1)
         batch[:, slots] = vectors.to(batch.dtype).unsqueeze(1)
         result = evaluator.evaluate(np.tile(classes, (len(vectors), 1)), batch.flatten(0, 1), record=True).rollout
         first = int(slots[0])
-        return result.next_obs[:, :, first], result.actions[:, :, first], result.frames
+        utility = result.utility[:, :, torch.from_numpy(np.asarray(slots))].mean(dim=(1, 2))
+        return result.next_obs[:, :, first], result.actions[:, :, first], utility, result.frames
 
     def es_step(self, evaluator: TeamEvaluator, generator: torch.Generator) -> int:
         """Alg. 4, line 5: one NS-ES step of the period's search; returns the frames it used."""
         def describe(vectors: torch.Tensor) -> tuple[torch.Tensor, int]:
-            next_obs, actions, frames = self._play_in_es_team(vectors, evaluator)
+            next_obs, actions, _, frames = self._play_in_es_team(vectors, evaluator)
             return self.autoencoder.encode(next_obs, actions), frames
 
         archive = torch.as_tensor(self.novelty.descriptors, dtype=torch.float32)
@@ -138,21 +141,45 @@ class Island:
         _, stats = self.ddpg.train(self.buffer, self.config.ddpg_steps_per_generation, generator)
         self.stats.update(critic_loss=stats.critic_loss, actor_loss=stats.actor_loss)
 
-    def end_period(self, registry: PolicyRegistry, evaluator: TeamEvaluator, generation: int) -> tuple[np.ndarray, int]:
+    def end_period(self, registry: PolicyRegistry, evaluator: TeamEvaluator, generation: int
+                   ) -> tuple[np.ndarray, int, dict[str, Any]]:
         """Alg. 4, line 7: register ``theta^n`` and ``theta^pg``, describe them in the ES team, add them to both
-        archives. Returns their ids and the frames used."""
+        archives. Returns their ids, the frames used and the period's diagnostics (``moiim.diagnostics``)."""
         es_id = registry.add(self.es_theta, self.cls, "es", generation, [[self.es_parent]])
         ddpg_parents = [[self.last_ddpg_id]] if self.last_ddpg_id >= 0 else [[]]
         ddpg_id = registry.add(self.ddpg.actor_vector(), self.cls, "ddpg", generation, ddpg_parents)
         self.last_ddpg_id = int(ddpg_id[0])
         ids = np.concatenate([es_id, ddpg_id])
-        next_obs, actions, frames = self._play_in_es_team(registry.vectors(ids), evaluator)
+        next_obs, actions, utility, frames = self._play_in_es_team(registry.vectors(ids), evaluator)
         self.observe(ids, next_obs, actions)
+        diagnostics = {**self._diagnose(int(es_id[0]), generation), "ddpg_product": int(ddpg_id[0]),
+                       "utility_es": float(utility[0]), "utility_ddpg": float(utility[1])}
         for pid in ids:
             self._teams[int(pid)] = self.es_team
         self.elite.add(ids, self.describe)
         self.novelty.add(ids, self.describe)
-        return ids, frames
+        return ids, frames, diagnostics
+
+    def _diagnose(self, es_id: int, generation: int) -> dict[str, Any]:
+        """How the ES product ``es_id`` differs from its parent, before it enters ``A^N`` (``moiim.diagnostics``).
+
+        The parent's descriptor is that of its latest mainland play, normally in the ES team itself (elite teams
+        come first in the population). Its novelty is measured against ``A^N`` without itself."""
+        parent = self.es_parent
+        descriptors = self.describe(np.array([parent, es_id])).double()
+        others = torch.from_numpy(self.novelty.descriptors[self.novelty.ids != parent])
+        novelty = knn_novelty(descriptors, others, self.config.es.k).tolist() if len(others) else [np.nan] * 2
+        _, team, slots = self.es_team
+        parent_theta = team[int(slots[0])]  # its weights may be released by now; its team keeps them
+        # One mainland mutation of the parent, from a stream of its own, so that the run's streams are untouched.
+        mutant = mutate(parent_theta, np.random.default_rng([self.config.seed, generation, self.cls]),
+                        self.config.mutation_fraction, self.config.mutation_std_scale)
+        change = action_change(torch.stack([self.es_theta, mutant]), parent_theta,
+                               self.buffer.recent_states(PROBE_STATES))
+        return {"generation": generation, "class": CLASS_NAMES[self.cls], "es_parent": parent, "es_product": es_id,
+                "es_latent_distance": float((descriptors[1] - descriptors[0]).norm()),
+                "es_action_change": float(change[0]), "mutation_action_change": float(change[1]),
+                "novelty_parent": novelty[0], "novelty_es": novelty[1]}
 
     def archive_elites(self, registry: PolicyRegistry, elites: Teams, phi: np.ndarray, on_front: np.ndarray) -> None:
         """Alg. 3, line 13: the elite archive becomes this class's policies of the mainland's elite teams; each

@@ -40,6 +40,8 @@ from moiim.storage import write_csv_atomic
 from moiim.teams import Teams
 
 ORIGINS: tuple[str, ...] = ("init", "crossover", "mutation", "crossover+mutation", "es", "ddpg")
+ISLAND_ORIGINS: tuple[str, ...] = ("es", "ddpg")
+"""The origins of the policies the islands make (alg. 4, line 7)."""
 PARENT_COUNTS: dict[str, tuple[int, ...]] = {
     "init": (0,), "crossover": (2,), "mutation": (1,), "crossover+mutation": (2,), "es": (1,), "ddpg": (0, 1),
 }
@@ -67,6 +69,7 @@ class PolicyRegistry:
         self._parents: list[tuple[int, ...]] = []
         self._n_teams: list[int] = []
         self._phi_sum: list[tuple[float, float]] = []
+        self._island_lineage: list[bool] = []  # derived from origins and parents, extended on demand
 
     def __len__(self) -> int:
         """Number of policies ever registered (released ones included)."""
@@ -206,6 +209,18 @@ class PolicyRegistry:
     def write_lineage(self, path: str | os.PathLike) -> None:
         """Write :meth:`lineage` as CSV, atomically."""
         write_csv_atomic(path, self.lineage())
+
+    def origins(self, ids: Sequence[int] | np.ndarray) -> np.ndarray:
+        """The origin of each of ``ids``, as strings."""
+        return np.array([ORIGINS[self._origin[i]] for i in self._checked_ids(ids)])
+
+    def island_lineage(self, ids: Sequence[int] | np.ndarray) -> np.ndarray:
+        """Whether each of ``ids`` was made on an island (``es``, ``ddpg``) or descends from a policy that was."""
+        # Parents are registered before their children, so one pass in id order settles every new policy.
+        for i in range(len(self._island_lineage), len(self)):
+            self._island_lineage.append(ORIGINS[self._origin[i]] in ISLAND_ORIGINS
+                                        or any(self._island_lineage[p] for p in self._parents[i]))
+        return np.array([self._island_lineage[i] for i in self._checked_ids(ids)], dtype=bool)
 
     def edges(self) -> np.ndarray:
         """``(E, 2)`` ``(parent, child)`` pairs, by child id then parent order: the lineage tree's edges."""

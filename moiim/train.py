@@ -36,6 +36,7 @@ from leaderboard.metrics import hypervolume, pareto_front
 from mining_env.config import CLASS_NAMES, N_CLASSES, layout_for_seed
 from moiim.composition import softmax, update_weights
 from moiim.config import RUN_CONTROL_FIELDS, TrainConfig
+from moiim.diagnostics import BEST_TEAM_COLUMNS, ISLAND_COLUMNS, slot_shares, team_origins
 from moiim.evaluation import Evaluation, TeamEvaluator
 from moiim.island import Island
 from moiim.mainland import next_generation
@@ -48,8 +49,9 @@ from moiim.teams import Teams, sample_teams
 _log = logging.getLogger("moiim")
 
 CHECKPOINT = "checkpoint.pt"
-CHECKPOINT_FORMAT = 2
-"""Bumped whenever a checkpoint's content changes meaning (2: the islands record every slot a policy plays)."""
+CHECKPOINT_FORMAT = 3
+"""Bumped whenever a checkpoint's content changes meaning (2: the islands record every slot a policy plays;
+3: the diagnostics of ``islands.csv`` and ``best_teams.csv``)."""
 
 
 class MOIIM:
@@ -72,6 +74,8 @@ class MOIIM:
         self.wall_seconds = 0.0
         self.period_credits = np.zeros(N_CLASSES)
         self.metrics: list[dict[str, Any]] = []
+        self.island_rows: list[dict[str, Any]] = []  # islands.csv: a row per island per period end
+        self.best_team_rows: list[dict[str, Any]] = []  # best_teams.csv: a row per new best team
         self.teams: Teams | None = None
         self.evaluated_teams: Teams | None = None
         self.last: Evaluation | None = None
@@ -103,6 +107,7 @@ class MOIIM:
                                              record=True)
         self.frames += evaluation.frames
         self.last = evaluation
+        self._record_best_team(teams, evaluation)
         self.registry.record_evaluations(teams, evaluation.phi_normalised)
         self.period_credits += evaluation.class_credits.sum(axis=0)
         self._feed_islands(teams, evaluation)
@@ -113,6 +118,18 @@ class MOIIM:
         self.generation += 1
         self._release_unused()
         return generation
+
+    def _record_best_team(self, teams: Teams, evaluation: Evaluation) -> None:
+        """A row of ``best_teams.csv`` when a team refines more than every team before it."""
+        best = int(np.argmax(evaluation.refined_fraction))
+        record = max([row["refined_fraction"] for row in self.best_team_rows], default=0.0)
+        if evaluation.refined_fraction[best] > record:
+            self.best_team_rows.append({
+                "generation": self.generation, "frames": self.frames,
+                "refined_fraction": float(evaluation.refined_fraction[best]),
+                "phi0_norm": float(evaluation.phi_normalised[best, 0]),
+                "phi1_norm": float(evaluation.phi_normalised[best, 1]),
+                **team_origins(self.registry, teams.ids[best])})
 
     def _feed_islands(self, teams: Teams, evaluation: Evaluation) -> None:
         """Every mainland transition to its class's buffer; every policy's behaviour to its island."""
@@ -145,8 +162,9 @@ class MOIIM:
         island's next period (alg. 4 l. 2-3)."""
         self.archive_elites(generation)
         for island in self.islands:
-            _, frames = island.end_period(self.registry, self.evaluator, self.generation)
+            _, frames, diagnostics = island.end_period(self.registry, self.evaluator, self.generation)
             self.frames += frames
+            self.island_rows.append({"frames": self.frames, **diagnostics})
         self.w = update_weights(self.w, self.period_credits, self.config.mu_learning_rate, self.config.mu_entropy)
         self.period_credits = np.zeros(N_CLASSES)
         self.teams = migrate(self.teams, self.config.n_elites, [island.elite.ids for island in self.islands],
@@ -181,6 +199,7 @@ class MOIIM:
             "hypervolume": hypervolume(ev.phi_normalised),
             "best_phi0_normalised": float(ev.phi_normalised[:, 0].max()),
             "best_phi1_normalised": float(ev.phi_normalised[:, 1].max()),
+            **slot_shares(self.registry, self.teams[:self.config.n_elites]),
         }
         mu = softmax(self.w)
         for c, name in enumerate(CLASS_NAMES):
@@ -223,7 +242,7 @@ class MOIIM:
                       "classes": torch.from_numpy(self.teams.classes.copy())},
             "evaluated_teams": {"ids": torch.from_numpy(self.evaluated_teams.ids.copy()),
                                 "classes": torch.from_numpy(self.evaluated_teams.classes.copy())},
-            "metrics": self.metrics,
+            "metrics": self.metrics, "island_rows": self.island_rows, "best_team_rows": self.best_team_rows,
             "last": {name: torch.from_numpy(np.array(getattr(self.last, name))) for name in _KEPT_EVALUATION},
         }
 
@@ -243,6 +262,7 @@ class MOIIM:
         run.evaluated_teams = Teams(state["evaluated_teams"]["ids"].numpy(),
                                     state["evaluated_teams"]["classes"].numpy())
         run.metrics = list(state["metrics"])
+        run.island_rows, run.best_team_rows = list(state["island_rows"]), list(state["best_team_rows"])
         run.last = Evaluation(**{name: state["last"][name].numpy() for name in _KEPT_EVALUATION},
                               frames=0, rollout=None)
         return run
@@ -254,6 +274,8 @@ _KEPT_EVALUATION = ("phi", "phi_normalised", "refined_fraction", "class_credits"
 
 def _write_outputs(run: MOIIM, out: Path, final: bool) -> None:
     write_csv_atomic(out / "metrics.csv", pd.DataFrame(run.metrics))
+    write_csv_atomic(out / "islands.csv", pd.DataFrame(run.island_rows, columns=ISLAND_COLUMNS))
+    write_csv_atomic(out / "best_teams.csv", pd.DataFrame(run.best_team_rows, columns=BEST_TEAM_COLUMNS))
     if final:
         table, weights = run.pareto_front()
         write_csv_atomic(out / "pareto_front.csv", table)

@@ -146,3 +146,13 @@ def test_bad_input_is_refused_with_the_field_named():
         buffer.add(obs, obs, next_obs, utility)
     with pytest.raises(ValueError, match="utility holds 1 trajectories"):
         buffer.add(obs, actions, next_obs, utility[:1])
+
+
+def test_recent_states_are_the_newest_trajectories_newest_first():
+    buffer = TrajectoryBuffer(capacity=3, horizon=2, dtype=torch.float64)
+    for ids in ([0, 1], [2, 3], [4]):
+        buffer.add(*coded(ids, 2))
+    states = buffer.recent_states(3)
+    assert states.shape == (3, 20)
+    assert states[:, 0].tolist() == [400, 401, 300]  # trajectory 4's steps 0, 1, then trajectory 3's step 0
+    assert buffer.recent_states(100).shape == (6, 20)  # no more than is stored

@@ -133,3 +133,16 @@ def test_state_dict_round_trips_through_a_weights_only_checkpoint(tmp_path):
     assert a.tolist() == b.tolist()
     assert torch.equal(reg.vectors(a), back.vectors(b))
     assert reg.state_dict()["row"].tolist() == back.state_dict()["row"].tolist()
+
+
+def test_island_lineage_follows_every_parent_and_is_rebuilt_after_a_checkpoint(tmp_path):
+    reg, v = _small_tree()  # 4 = es(3); 5 = ddpg
+    reg.add(v[0], 0, "mutation", 4, [(4,)])             # 6: a child of an ES product
+    reg.add(v[1], 0, "crossover", 4, [(0, 6)])          # 7: its second parent descends from an island
+    reg.add(v[1], 0, "crossover", 4, [(0, 3)])          # 8: neither parent does
+    expected = [False, False, False, False, True, True, True, True, False]
+    assert reg.island_lineage(np.arange(9)).tolist() == expected
+    assert reg.origins([4, 5, 8]).tolist() == ["es", "ddpg", "crossover"]
+    save_checkpoint(tmp_path / "r.pt", reg.state_dict())
+    restored = PolicyRegistry.from_state_dict(load_checkpoint(tmp_path / "r.pt"))
+    assert restored.island_lineage(np.arange(9)).tolist() == expected

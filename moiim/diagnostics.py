@@ -1,0 +1,63 @@
+"""Where a MOI-IM run learns, and which operator stops it: measurements taken in every run.
+
+They go to the run directory beside ``metrics.csv``, so that a reader sees, run by run, whether the islands
+contribute:
+
+* ``islands.csv``, a row per island per period end (:meth:`moiim.island.Island.end_period`): how the period's
+  NS-ES product differs from its parent -- the distance between their behaviour descriptors in the current
+  latent space, the mean change of their actions on a fixed state set beside the change one mainland mutation of
+  the same parent makes, their novelty against ``A^N`` -- and the class utility (eq. 9) that the ES and DDPG
+  products earn per agent-step in the ES team;
+* ``metrics.csv`` columns ``elite_slots_island`` and ``elite_slots_island_lineage``: the share of the elite teams'
+  slots held by island products, and by island products or their descendants;
+* ``best_teams.csv``, a row per new best team (a refined fraction above every earlier team's): how many of its
+  slots hold policies of each origin, and how many descend from the islands.
+
+Nothing here draws from the run's random streams or counts frames: the measurements do not change the run.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from moiim.policy import PolicyStack
+from moiim.registry import ISLAND_ORIGINS, ORIGINS, PolicyRegistry
+from moiim.teams import Teams
+
+ISLAND_COLUMNS = ("frames", "generation", "class", "es_parent", "es_product", "ddpg_product", "es_latent_distance",
+                  "es_action_change", "mutation_action_change", "novelty_parent", "novelty_es", "utility_es",
+                  "utility_ddpg")
+"""The columns of ``islands.csv`` (so that a run with no period end yet still writes its header)."""
+BEST_TEAM_COLUMNS = ("generation", "frames", "refined_fraction", "phi0_norm", "phi1_norm",
+                     *(f"slots_{origin}" for origin in ORIGINS), "slots_island_lineage")
+"""The columns of ``best_teams.csv``."""
+
+PROBE_STATES = 1000
+"""States of the island's newest buffer trajectories on which actions are compared."""
+
+
+def action_change(vectors: torch.Tensor, reference: torch.Tensor, states: torch.Tensor) -> np.ndarray:
+    """``(n,)`` mean absolute difference, over ``states (N, 20)`` and the 3 action dimensions, between the
+    actions of each of ``vectors (n, D)`` and those of ``reference (D,)``."""
+    stack = PolicyStack.from_vectors(torch.cat([reference.unsqueeze(0), vectors]).to(states.dtype))
+    actions = stack(states.unsqueeze(0).expand(len(stack), -1, -1))
+    return (actions[1:] - actions[:1]).abs().mean(dim=(1, 2)).cpu().double().numpy()
+
+
+def slot_shares(registry: PolicyRegistry, teams: Teams) -> dict[str, float]:
+    """The share of ``teams``' slots held by island products, and by island products or their descendants."""
+    ids = teams.ids.reshape(-1)
+    from_island = np.isin(registry.origins(ids), ISLAND_ORIGINS)
+    return {"elite_slots_island": float(from_island.mean()),
+            "elite_slots_island_lineage": float(registry.island_lineage(ids).mean())}
+
+
+def team_origins(registry: PolicyRegistry, ids: np.ndarray) -> dict[str, Any]:
+    """Slot counts of one team ``ids (S,)`` per origin of the policy in the slot, and from the islands' lineage."""
+    origins = registry.origins(ids)
+    counts: dict[str, Any] = {f"slots_{origin}": int((origins == origin).sum()) for origin in ORIGINS}
+    counts["slots_island_lineage"] = int(registry.island_lineage(ids).sum())
+    return counts

@@ -1,0 +1,70 @@
+"""moiim.diagnostics: the measurements of every run, on known answers and on a real tiny run."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import torch
+
+from moiim.diagnostics import BEST_TEAM_COLUMNS, ISLAND_COLUMNS, action_change, slot_shares, team_origins
+from moiim.policy import n_parameters
+from moiim.registry import PolicyRegistry
+from moiim.teams import Teams
+
+
+def constant_actor(action):
+    """Flat weights of an actor whose output is ``tanh(bias)`` whatever it sees: every weight 0 but the last
+    layer's bias."""
+    vector = torch.zeros(n_parameters())
+    vector[-3:] = torch.atanh(torch.tensor(action))
+    return vector
+
+
+def test_action_change_is_the_mean_absolute_difference_of_actions():
+    states = torch.randn(50, 20, generator=torch.Generator().manual_seed(0))
+    reference = constant_actor([0.5, -0.5, 0.0])
+    others = torch.stack([constant_actor([0.5, -0.5, 0.0]), constant_actor([0.2, 0.1, 0.9])])
+    change = action_change(others, reference, states)
+    assert change[0] == 0.0
+    assert math.isclose(change[1], (0.3 + 0.6 + 0.9) / 3, rel_tol=1e-5)
+
+
+def test_slot_shares_and_team_origins_count_slots_by_where_their_policy_came_from():
+    reg = PolicyRegistry(n_parameters())
+    v = torch.zeros(4, n_parameters())
+    reg.add(v[:2], 0, "init", 0)                  # 0, 1
+    reg.add(v[2], 0, "es", 1, [(0,)])              # 2
+    reg.add(v[3], 0, "mutation", 2, [(2,)])        # 3: descends from the ES product
+    teams = Teams(np.array([[0, 2, 2, 3], [1, 1, 3, 3]]), np.zeros((2, 4), dtype=np.int64))
+    assert slot_shares(reg, teams) == {"elite_slots_island": 2 / 8, "elite_slots_island_lineage": 5 / 8}
+    counts = team_origins(reg, teams.ids[0])
+    assert (counts["slots_init"], counts["slots_es"], counts["slots_mutation"], counts["slots_ddpg"]) == (1, 2, 1, 0)
+    assert counts["slots_island_lineage"] == 3
+    assert set(counts) == set(BEST_TEAM_COLUMNS[5:])
+
+
+def test_a_run_writes_its_island_diagnostics_and_best_teams(tmp_path):
+    from tests.moiim.test_train import FRAMES_PER_GENERATION, tiny_config
+    from moiim.train import train
+
+    config = tiny_config(total_frames=9 * FRAMES_PER_GENERATION, shared_class_policy=True, init_scale=10.0)
+    metrics = train(config, tmp_path, progress=False)
+    islands = pd.read_csv(tmp_path / "islands.csv")
+    assert tuple(islands.columns) == ISLAND_COLUMNS
+    periods = islands["generation"].unique()
+    assert len(periods) >= 3 and (islands.groupby("generation").size() == 3).all()  # one row per island
+    assert set(islands["class"]) == {"rover", "excavator", "refiner"}
+    measured = islands[["es_latent_distance", "es_action_change", "mutation_action_change", "utility_es",
+                        "utility_ddpg"]]
+    assert np.isfinite(measured.to_numpy()).all() and (measured.to_numpy() >= 0).all()
+    assert (islands["es_action_change"] > 0).all()  # an ES product acts differently from its parent
+    assert ((0 <= metrics["elite_slots_island"]) & (metrics["elite_slots_island"]
+                                                    <= metrics["elite_slots_island_lineage"])).all()
+    assert metrics["elite_slots_island_lineage"].max() <= 1
+    best = pd.read_csv(tmp_path / "best_teams.csv")
+    assert tuple(best.columns) == BEST_TEAM_COLUMNS
+    assert (np.diff(best["refined_fraction"]) > 0).all() and (best["refined_fraction"] > 0).all()
+    if len(best):
+        assert metrics["best_refined_fraction"].max() == best["refined_fraction"].iloc[-1]
+        slots = best[[f"slots_{o}" for o in ("init", "crossover", "mutation", "crossover+mutation", "es", "ddpg")]]
+        assert (slots.sum(axis=1) == 16).all()
