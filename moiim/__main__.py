@@ -1,4 +1,5 @@
-"""Command line: ``python -m moiim train --preset paper-c3 --seed 0 --frames 1.5e6 --out runs/x [--resume]``.
+"""Command line: ``python -m moiim train --preset paper-c3 --seed 0 --frames 1.5e6 --out runs/x [--resume]``;
+``python -m moiim diagnose RUN_DIR...`` prints whether each island operator does its job in those runs.
 
 ``--env presence_only=true`` (repeatable) overrides a field of the environment's config for the run
 (``TrainConfig.env_overrides``); values are read as JSON (``true``, ``3``, ``0.5``), anything else as a string.
@@ -15,6 +16,7 @@ from pathlib import Path
 import torch
 
 from moiim.config import PRESETS, RUN_CONTROL_FIELDS, make_train_config
+from moiim.diagnostics import operator_summary
 from moiim.train import load_config, train
 
 
@@ -74,7 +76,13 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--threads", type=int, default=1,
                      help="torch threads (default 1: runs scale by running seeds side by side)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    diagnose = commands.add_parser("diagnose", help="print whether each island operator does its job, per run "
+                                                    "and class (moiim.diagnostics.operator_summary)")
+    diagnose.add_argument("runs", type=Path, nargs="+", help="run directories")
     args = parser.parse_args(argv)
+    if args.command == "diagnose":
+        print(operator_summary(args.runs).to_string(index=False, float_format=lambda x: f"{x:.3f}"))
+        return 0
     if args.threads < 1:
         parser.error(f"--threads {args.threads}: expected an integer >= 1")
     torch.set_num_threads(args.threads)

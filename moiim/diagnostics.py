@@ -18,9 +18,12 @@ Nothing here draws from the run's random streams or counts frames: the measureme
 
 from __future__ import annotations
 
-from typing import Any
+import os
+from pathlib import Path
+from typing import Any, Sequence
 
 import numpy as np
+import pandas as pd
 import torch
 
 from moiim.policy import PolicyStack
@@ -61,3 +64,25 @@ def team_origins(registry: PolicyRegistry, ids: np.ndarray) -> dict[str, Any]:
     counts: dict[str, Any] = {f"slots_{origin}": int((origins == origin).sum()) for origin in ORIGINS}
     counts["slots_island_lineage"] = int(registry.island_lineage(ids).sum())
     return counts
+
+
+def operator_summary(run_dirs: Sequence[str | os.PathLike]) -> pd.DataFrame:
+    """Per run and class, from ``islands.csv`` and ``metrics.csv``: whether each island operator does its job.
+
+    ``novel``: share of periods whose ES product is more novel against ``A^N`` than its parent;
+    ``moves``: share of periods whose ES product changes its parent's actions at least as much as one mainland
+    mutation does, and ``action_ratio`` the median of the ratio; ``utility_ddpg`` and ``utility_es``: median
+    class utility per agent-step of the products in the ES team; ``elite_lineage``: the mean share of elite
+    slots held by island products or their descendants over the run (the same for every class of a run)."""
+    rows = []
+    for run_dir in map(Path, run_dirs):
+        islands = pd.read_csv(run_dir / "islands.csv")
+        lineage = pd.read_csv(run_dir / "metrics.csv")["elite_slots_island_lineage"].mean()
+        for name, period in islands.groupby("class", sort=False):
+            ratio = period["es_action_change"] / period["mutation_action_change"]
+            rows.append({"run": run_dir.name, "class": name, "periods": len(period),
+                         "novel": float((period["novelty_es"] > period["novelty_parent"]).mean()),
+                         "moves": float((ratio >= 1).mean()), "action_ratio": float(ratio.median()),
+                         "utility_es": float(period["utility_es"].median()),
+                         "utility_ddpg": float(period["utility_ddpg"].median()), "elite_lineage": float(lineage)})
+    return pd.DataFrame(rows)

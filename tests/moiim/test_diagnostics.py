@@ -6,7 +6,8 @@ import numpy as np
 import pandas as pd
 import torch
 
-from moiim.diagnostics import BEST_TEAM_COLUMNS, ISLAND_COLUMNS, action_change, slot_shares, team_origins
+from moiim.diagnostics import (BEST_TEAM_COLUMNS, ISLAND_COLUMNS, action_change, operator_summary, slot_shares,
+                               team_origins)
 from moiim.policy import n_parameters
 from moiim.registry import PolicyRegistry
 from moiim.teams import Teams
@@ -43,7 +44,7 @@ def test_slot_shares_and_team_origins_count_slots_by_where_their_policy_came_fro
     assert set(counts) == set(BEST_TEAM_COLUMNS[5:])
 
 
-def test_a_run_writes_its_island_diagnostics_and_best_teams(tmp_path):
+def test_a_run_writes_its_island_diagnostics_and_best_teams(tmp_path, capsys):
     from tests.moiim.test_train import FRAMES_PER_GENERATION, tiny_config
     from moiim.train import train
 
@@ -68,3 +69,15 @@ def test_a_run_writes_its_island_diagnostics_and_best_teams(tmp_path):
         assert metrics["best_refined_fraction"].max() == best["refined_fraction"].iloc[-1]
         slots = best[[f"slots_{o}" for o in ("init", "crossover", "mutation", "crossover+mutation", "es", "ddpg")]]
         assert (slots.sum(axis=1) == 16).all()
+    summary = operator_summary([tmp_path])
+    assert summary["class"].tolist() == ["rover", "excavator", "refiner"]
+    assert (summary["periods"] == len(periods)).all()
+    for share in ("novel", "moves"):
+        assert summary[share].between(0, 1).all()
+    rover = islands[islands["class"] == "rover"]
+    assert summary["moves"].iloc[0] == (rover["es_action_change"] >= rover["mutation_action_change"]).mean()
+
+    from moiim.__main__ import main
+
+    assert main(["diagnose", str(tmp_path)]) == 0
+    assert "action_ratio" in capsys.readouterr().out
