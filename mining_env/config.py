@@ -34,10 +34,26 @@ N_CLASSES = len(CLASS_NAMES)
 N_OBJECTIVES = 2
 
 _REWARD_MODES = ("sparse", "increments")
+MIN_DISTANCE_FLOOR = 1e-3
+"""The smallest ``distance_floor``: a sensor then reads at most 1000 per agent and 1000 ``v_k`` per ore, so the
+observations of any sane team and ore values stay far inside float32 (a floor near 0 overflows it)."""
 
 
 def _fail(name: str, value: Any, allowed: str) -> None:
     raise ValueError(f"MiningConfig.{name}={value!r} is invalid: {allowed}")
+
+
+def _why_unreachable(composition: tuple[int, ...], coupling: int) -> str | None:
+    """Why a team of ``composition`` can never refine an ore under ``coupling``, or ``None`` if it can.
+
+    Every stage needs ``coupling`` working agents of one class, so a single class short of it stops every ore
+    before refinement and ``Phi`` stays 0 for ever."""
+    short = [f"class {CLASS_NAMES[c]} has {n} agent(s)" for c, n in enumerate(composition) if n < coupling]
+    if not short:
+        return None
+    return (f"{', '.join(short)}, fewer than coupling={coupling}: every stage of an ore needs coupling agents of "
+            f"one class, so no ore can ever be refined and every reward is 0; add agents, lower the coupling, or "
+            f"pass allow_unreachable=True to play such a team anyway")
 
 
 def _check_range(name: str, value: Any, low: float = 0.0, strict_low: bool = False) -> tuple[float, float]:
@@ -87,7 +103,8 @@ class MiningConfig:
     start_region: tuple[float, float] = (40.0, 60.0)
     """Agents start uniformly in the square ``[low, high]^2``. [A]"""
     distance_floor: float = 1.0
-    """Distances in the density sensors are floored at this value, so a coincident object reads finite. [A]"""
+    """Distances in the density sensors are floored at this value, so a coincident object reads finite. [A]
+    At least :data:`MIN_DISTANCE_FLOOR`, so that the float32 observations stay finite."""
     empty_quadrant_value: float = 0.0
     """What a sensor reads when its quadrant holds no object (the equations are sums, so 0). [A]"""
     work_threshold: float = 0.0
@@ -109,6 +126,9 @@ class MiningConfig:
     """Seed of the layout drawn once and kept for every episode (SPEC 1.1). [A]"""
     randomize_layout: bool = False
     """Draw a fresh layout at every reset from the env's seeded RNG instead of the fixed ``layout_seed`` one."""
+    allow_unreachable: bool = False
+    """Accept a team with a class of fewer than ``coupling`` agents (in ``composition`` or a layout's agent
+    classes). Such a team can never refine an ore, so by default it is an error."""
 
     def __post_init__(self) -> None:
         for name in ("coupling", "n_iron", "n_calcite", "max_steps", "layout_seed"):
@@ -138,6 +158,9 @@ class MiningConfig:
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
                     or not math.isfinite(value) or value <= 0:
                 _fail(name, value, "expected a finite number > 0")
+        if self.distance_floor < MIN_DISTANCE_FLOOR:
+            _fail("distance_floor", self.distance_floor, f"expected a number >= {MIN_DISTANCE_FLOOR}: a smaller floor "
+                  "lets stacked agents and ores overflow the float32 observations")
         for name in ("empty_quadrant_value", "work_threshold"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
@@ -164,11 +187,14 @@ class MiningConfig:
         object.__setattr__(self, "utility_weights", weights)
 
         for name in ("shared_radius", "presence_only", "phi1_value_weighted", "stage_aware_utility",
-                     "randomize_layout"):
+                     "randomize_layout", "allow_unreachable"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 _fail(name, getattr(self, name), "expected True or False")
         if self.reward_mode not in _REWARD_MODES:
             _fail("reward_mode", self.reward_mode, f"expected one of {_REWARD_MODES}")
+        reason = _why_unreachable(comp, self.coupling)
+        if reason and not self.allow_unreachable:
+            _fail("composition", comp, reason)
 
     # -- derived --------------------------------------------------------------------------------------------
     @property
@@ -319,9 +345,17 @@ class Layout:
             if (a < 0).any() or (a > config.map_size).any():
                 _layout_fail(name, a, f"expected coordinates in [0, map_size={config.map_size}]")
 
+    def check_reachable(self, config: MiningConfig) -> None:
+        """Raise if a class of this layout's team is short of ``config.coupling`` (unless
+        ``config.allow_unreachable``): such a team can never refine an ore."""
+        reason = _why_unreachable(self.composition, config.coupling)
+        if reason and not config.allow_unreachable:
+            _layout_fail("agent_classes", f"composition {self.composition}", reason)
+
     def config_for(self, config: MiningConfig) -> MiningConfig:
         """``config`` with its composition and ore counts set to this layout's (the layout is the truth)."""
         self.check_fits(config)
+        self.check_reachable(config)
         n_iron = int((self.ore_types == 0).sum())
         return config.replace(composition=self.composition, n_iron=n_iron, n_calcite=self.n_ores - n_iron)
 

@@ -44,7 +44,9 @@ a coincident object is in quadrant 0):
 A sensor whose quadrant holds no counted object reads `empty_quadrant_value` (0 by default). Observations
 are computed from the state after the move and the stage advances of the step. The observation space is
 bounded: `low = min(0, empty_quadrant_value)`; `high` is the class's agent count (agent sensors) or the type's
-total ore value (ore sensors) over `distance_floor`, for a random layout the most it can hold.
+total ore value (ore sensors) over `distance_floor` (for a random layout the most it can hold), times
+`1 + (S + K + 4) eps` (`eps` of float32) for the rounding of float32 sums. `distance_floor >= 1e-3` keeps every
+sensor finite in float32.
 
 ### Actions
 
@@ -95,7 +97,7 @@ silent (SPEC.md):
 | `shared_radius`        | False                        | both radii from `U(4, 12)`, the paper's single range       |
 | `obs_radius_range`     | (10, 14)                     | observation radius per agent `~ U`                         |
 | `start_region`         | (40, 60)                     | agents start uniformly in `[low, high]^2` [A]              |
-| `distance_floor`       | 1                            | sensor distances floored at this value [A]                 |
+| `distance_floor`       | 1                            | sensor distances floored at this value, >= 1e-3 [A]        |
 | `empty_quadrant_value` | 0                            | reading of an empty quadrant [A]                           |
 | `work_threshold`       | 0                            | the agent works iff `work >` this [A]                      |
 | `presence_only`        | False                        | ignore `work`: every agent in range counts [A]             |
@@ -106,6 +108,11 @@ silent (SPEC.md):
 | `reward_mode`          | "sparse"                     | `"sparse"` (`Phi` at the end) or `"increments"`            |
 | `layout_seed`          | 0                            | seed of the layout kept for every episode [A]              |
 | `randomize_layout`     | False                        | a fresh layout at every reset, from the seeded RNG         |
+| `allow_unreachable`    | False                        | accept a team with a class of fewer than `coupling` agents |
+
+Every stage needs `coupling` agents of one class, so a team (the composition, or a layout's agent classes)
+with a class of fewer agents can never refine an ore: it raises `ValueError` at construction, naming the
+class, its count and the coupling, unless `allow_unreachable=True`.
 
 `layout`: an explicit `mining_env.config.Layout` (ore positions, types, values, radii; agent classes,
 starts, observation radii). It is the truth: the env's config becomes `layout.config_for(config)`
@@ -286,10 +293,13 @@ class CooperativeMiningEnv(ParallelEnv, EzPickle):
 
     def _observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Float32 ``(low, high)``. A sensor sums ``1 / d`` or ``v_k / d`` with ``d >= distance_floor``, so it is
-        at most the class's agent count or the type's total value over ``distance_floor``."""
+        at most the class's agent count or the type's total value over ``distance_floor``, which objects stacked
+        on the agent reach; a float32 sum of them (the engine's) can round up by about one float32 epsilon per
+        term, hence the margin."""
         c = self.config
         high = np.concatenate([np.repeat(np.asarray(c.composition, float), 4), np.repeat(self._ore_value_totals(), 4)])
-        high = np.maximum(high / c.distance_floor, c.empty_quadrant_value)
+        high *= (1 + (c.n_agents + c.n_ores + 4) * np.finfo(np.float32).eps) / c.distance_floor
+        high = np.maximum(high, c.empty_quadrant_value)
         low = np.full(OBS_DIM, min(0.0, c.empty_quadrant_value))
         # Rounding to float32 is monotone, so a float32 observation stays within the rounded bounds.
         return low.astype(np.float32), high.astype(np.float32)

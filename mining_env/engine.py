@@ -19,12 +19,14 @@ utilities, class credits and ``Phi`` (float64: to 1e-9; float32: see ``tests/min
   ``team_fitness (B,2)`` (``Phi`` of the current state). Read them freely; an in-place write (``copy_``) sets
   the state. The layouts are readable too: ``ore_positions``, ``ore_types``, ``ore_values``, ``ore_radii``,
   ``agent_classes``, ``agent_starts``, ``obs_radii``.
-* ``step`` raises ``ValueError`` on a wrong shape and, with ``check_actions=True`` (default), on NaN (one
-  reduction per step, and a host sync on a GPU: pass ``False`` there once the policy is trusted). Actions are
-  clipped to ``[-1, 1]``.
-* :meth:`reset` restarts all episodes or those of a boolean ``mask``; :meth:`step` never resets (after ``t``
-  reaches ``max_steps`` it keeps counting, sparse rewards stay 0): the Gymnasium wrapper in
-  :mod:`mining_env.vector_env` does the autoreset.
+* ``step`` raises ``ValueError`` on a wrong shape and, with ``check_actions=True`` (default), on NaN actions
+  and ``RuntimeError`` on a step of an episode that already reached ``max_steps`` (two small reductions per step,
+  a few microseconds on a CPU, but two host syncs on a GPU: pass ``False`` there once the policy and the loop are
+  trusted; unchecked, an ended episode goes on advancing its ores past ``max_steps``). Actions are clipped to
+  ``[-1, 1]``.
+* :meth:`reset` restarts all episodes or those of a boolean ``mask``; :meth:`step` never resets: reset the
+  episodes that ended before stepping again. The Gymnasium wrapper in :mod:`mining_env.vector_env` does the
+  autoreset.
 * :func:`rollout` runs whole episodes from reset and returns a :class:`Rollout` (``Phi``, ores refined, class
   credits, frames, optionally per-agent trajectories). A batch of teams where every agent has its own weights is
   one ``moiim.policy.PolicyStack`` of ``B * S`` rows in team-major order: ``rollout(engine, stack.act_teams)``.
@@ -220,14 +222,22 @@ class BatchedMiningEngine:
         return self._observe(dx, dy, dist, self.stages < REFINED)
 
     def step(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Apply ``actions (B, S, 3)``; return ``(obs (B,S,20), reward (B,2), utility (B,S), truncated (B,))``."""
+        """Apply ``actions (B, S, 3)``; return ``(obs (B,S,20), reward (B,2), utility (B,S), truncated (B,))``.
+
+        Every episode must be short of ``max_steps``: reset the truncated ones first (checked with
+        ``check_actions``)."""
         cfg, s = self.config, self.n_agents
         actions = torch.as_tensor(actions, device=self.device)
         if actions.shape != (self.batch_size, s, ACT_DIM):
             raise ValueError(f"actions has shape {tuple(actions.shape)}; expected ({self.batch_size}, {s}, "
                              f"{ACT_DIM}) = (episodes, agents, (dx, dy, work))")
-        if self.check_actions and bool(torch.isnan(actions).any()):
-            raise ValueError("actions contain NaN; expected numbers (they are clipped to [-1, 1])")
+        if self.check_actions:
+            if bool(torch.isnan(actions).any()):
+                raise ValueError("actions contain NaN; expected numbers (they are clipped to [-1, 1])")
+            ended = self.t >= cfg.max_steps
+            if bool(ended.any()):
+                raise RuntimeError(f"step() on episode(s) {ended.nonzero().reshape(-1).tolist()} that already "
+                                   f"reached max_steps={cfg.max_steps}; reset them first (reset(mask))")
         a = actions.to(self.dtype).clamp(-1.0, 1.0)
         # 1-2. all agents move (multiply, then add: the reference's rounding), clamped to the map.
         self.positions.add_(a[..., :2] * cfg.max_speed).clamp_(0.0, cfg.map_size)

@@ -6,7 +6,8 @@
 
 Each sub-env is the centralised team view of :mod:`mining_env.team_env` (same spaces): observation
 ``Box(S, 20)``, action ``Box(-1, 1, (S, 3))``, reward the team's 2-vector, so ``rewards`` is ``(num_envs, 2)``
-float64 (``reward_space`` / ``single_reward_space`` bound it, MO-Gymnasium style). ``terminations`` is always
+float64. ``reward_space`` (also ``single_reward_space``) is one sub-env's ``Box((2,))``, as in MO-Gymnasium's
+``MOSyncVectorEnv``, so that its vector wrappers (``MORecordEpisodeStatistics``) apply. ``terminations`` is always
 false; every episode is truncated after ``max_steps``.
 
 ``infos["utility"]`` is the ``(num_envs, S)`` class utility of every step. When episodes end, ``infos`` also
@@ -18,7 +19,7 @@ truncates an episode returns its last observation; the next ``step`` ignores tha
 and returns its first observation with reward 0 and ``truncation`` false. ``autoreset_mode=SAME_STEP``
 resets in the truncating step instead: it returns the new episode's first observation, and the last one is in
 ``infos["final_obs"]`` (with ``infos["final_info"]`` holding the end-of-episode values). ``DISABLED``: nothing
-is reset; call ``reset(options={"reset_mask": mask})``.
+is reset; call ``reset(options={"reset_mask": mask})`` before stepping again (stepping an ended sub-env raises).
 
 Layouts: the fixed layout of ``layout_seed`` (or ``layout=``) in every sub-env; with ``randomize_layout=True``
 every reset of sub-env ``i`` draws a fresh layout from its own RNG, seeded by ``reset(seed=s)`` with
@@ -72,7 +73,9 @@ class MiningVectorEnv(VectorEnv):
         self.single_reward_space = single.reward_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.reward_space = batch_space(self.single_reward_space, self.num_envs)
+        # MO-Gymnasium's vector envs keep one sub-env's reward space: its wrappers read the number of objectives
+        # as reward_space.shape[0].
+        self.reward_space = self.single_reward_space
         # The fixed layout (explicit or of layout_seed); with randomize_layout every reset replaces it.
         self.engine = BatchedMiningEngine(self.config, single.parallel.layout, batch_size=self.num_envs,
                                           device=device, dtype=dtype)
@@ -116,16 +119,21 @@ class MiningVectorEnv(VectorEnv):
             raise ValueError(f"actions has shape {tuple(actions.shape)}; expected {self.action_space.shape} = "
                              f"(num_envs, agents, (dx, dy, work))")
         mode = self.metadata["autoreset_mode"]
+        # NEXT_STEP: the episodes that ended in the last step restart in this one, ignoring their actions.
+        starting = self._autoreset if mode == AutoresetMode.NEXT_STEP else np.zeros(self.num_envs, dtype=bool)
+        if starting.any():
+            # The engine refuses to step an ended episode: rewind these so that the step is legal; what it does
+            # to them is discarded, and they are reset again (a fresh layout under randomize_layout) below.
+            self.engine.reset(torch.as_tensor(starting, device=self.engine.device))
         obs, reward, utility, truncated = self.engine.step(actions)
         rewards = reward.double().cpu().numpy()
         truncations = truncated.cpu().numpy().copy()
         infos: dict[str, Any] = {"utility": utility.double().cpu().numpy()}
-        ended = (self.engine.t == self.config.max_steps).cpu().numpy()  # this step ended them
+        ended = (self.engine.t == self.config.max_steps).cpu().numpy() & ~starting  # this step ended them
         if ended.any():
             self._end_of_episode_infos(infos, ended)
         observations = obs.cpu().numpy().astype(np.float32)
         if mode == AutoresetMode.NEXT_STEP:
-            starting = self._autoreset
             if starting.any():
                 observations[starting] = self._reset_episodes(starting).cpu().numpy()[starting]
                 rewards[starting] = 0.0

@@ -13,12 +13,13 @@ BAD_FIELDS = [
     ("composition", (1, 2)), ("composition", (-1, 2, 3)), ("composition", (0, 0, 0)), ("composition", "abc"),
     ("n_iron", -1), ("n_calcite", -2), ("max_steps", 0), ("layout_seed", -1),
     ("map_size", 0.0), ("map_size", float("nan")), ("max_speed", -1.0), ("psi", 0), ("distance_floor", 0.0),
+    ("distance_floor", 1e-50), ("distance_floor", 9e-4),
     ("empty_quadrant_value", float("inf")), ("work_threshold", 1.0), ("work_threshold", "0"),
     ("ore_value_range", (5.0, 2.0)), ("ore_value_range", (-1.0, 2.0)), ("ore_value_range", 3.0),
     ("iron_radius_range", (0.0, 3.0)), ("calcite_radius_range", (8.0, 4.0)), ("obs_radius_range", (0.0, 1.0)),
     ("start_region", (40.0, 200.0)),
     ("shared_radius", "yes"), ("presence_only", 1), ("phi1_value_weighted", None), ("stage_aware_utility", "no"),
-    ("randomize_layout", 0),
+    ("randomize_layout", 0), ("allow_unreachable", "yes"),
     ("utility_weights", ((1.0, 1.0),)), ("utility_weights", ((1, 1), (1, float("nan")), (1, 1))),
     ("reward_mode", "dense"),
 ]
@@ -33,6 +34,27 @@ def test_every_invalid_config_field_is_named(field, value):
 def test_no_ores_at_all_is_rejected():
     with pytest.raises(ValueError, match="MiningConfig.n_calcite=0 is invalid: ore counts"):
         parallel_env("c3", n_iron=0, n_calcite=0)
+
+
+def test_a_class_short_of_the_coupling_is_rejected_unless_allowed():
+    # Each of these could never refine an ore: every stage needs `coupling` agents of one class.
+    with pytest.raises(ValueError, match=re.escape("MiningConfig.composition=(6, 5, 5) is invalid: class rover has 6 "
+                                                   "agent(s), class excavator has 5 agent(s), class refiner has 5 "
+                                                   "agent(s), fewer than coupling=99")):
+        parallel_env("c3", coupling=99)
+    with pytest.raises(ValueError, match=re.escape("class rover has 2 agent(s), fewer than coupling=3")):
+        gym.make("mining_env/CooperativeMiningC3-v0", composition=(2, 5, 5))
+    two_rovers = good_layout(agent_classes=[0, 0] + [1] * 3 + [2] * 3, agent_starts=[(50, 50)] * 8,
+                             obs_radii=[10] * 8)
+    with pytest.raises(ValueError, match=re.escape("Layout.agent_classes is invalid ('composition (2, 3, 3)'): "
+                                                   "class rover has 2 agent(s), fewer than coupling=3")):
+        CooperativeMiningEnv(make_config("c3"), layout=two_rovers)
+    with pytest.raises(ValueError, match="allow_unreachable=True"):
+        gym.make("mining_env/CooperativeMiningC3-v0", layout=two_rovers)
+    # Asked for explicitly, such a team plays (and refines nothing).
+    assert parallel_env("c3", coupling=99, allow_unreachable=True).config.coupling == 99
+    env = CooperativeMiningEnv(make_config("c3", allow_unreachable=True), layout=two_rovers)
+    assert env.config.composition == (2, 3, 3)
 
 
 def test_unknown_config_field_preset_and_render_mode():
@@ -79,8 +101,12 @@ def test_a_layout_outside_the_map_or_with_randomized_layouts_is_rejected():
         CooperativeMiningEnv(layout={"ore_positions": []})
 
 
+ONE_PER_CLASS = make_config("c3", coupling=1)
+"""good_layout's team (one agent per class) can refine only under coupling 1."""
+
+
 def started_env():
-    env = CooperativeMiningEnv(layout=good_layout())
+    env = CooperativeMiningEnv(ONE_PER_CLASS, layout=good_layout())
     env.reset(seed=0)
     return env
 
@@ -125,7 +151,7 @@ def test_unknown_agents_in_space_queries():
 
 
 def test_stepping_outside_an_episode():
-    env = CooperativeMiningEnv(make_config("c3", max_steps=1), layout=good_layout())
+    env = CooperativeMiningEnv(ONE_PER_CLASS.replace(max_steps=1), layout=good_layout())
     with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
         env.step({})
     with pytest.raises(RuntimeError, match=r"snapshot\(\) called before reset\(\)"):

@@ -24,7 +24,8 @@ def worlds(draw):
         n_calcite=draw(st.integers(1 if n_iron == 0 else 0, 4)), coupling=draw(st.integers(1, 2)),
         presence_only=draw(st.booleans()), stage_aware_utility=draw(st.booleans()),
         phi1_value_weighted=draw(st.booleans()), reward_mode=draw(st.sampled_from(["sparse", "increments"])),
-        psi=draw(st.sampled_from([1.0, 8.0])), layout_seed=draw(st.integers(0, 2**31 - 1)))
+        psi=draw(st.sampled_from([1.0, 8.0])), layout_seed=draw(st.integers(0, 2**31 - 1)),
+        allow_unreachable=True)  # a class of 1 under coupling 2 refines nothing, but every invariant holds there
     policy = draw(st.sampled_from(["random", "seek"]))
     scale = draw(st.sampled_from([0.5, 1.0, 4.0]))  # 4: most actions out of range, clipped
     return config, policy, scale, draw(st.integers(0, 2**31 - 1))

@@ -13,12 +13,15 @@ STAY_WORK, STAY_IDLE = (0.0, 0.0, 1.0), (0.0, 0.0, -1.0)
 
 
 def scenario(ores, agents, **config):
-    """An env on an explicit layout. ``ores``: (x, y, type, value, radius); ``agents``: (x, y, class[, obs_r])."""
+    """An env on an explicit layout. ``ores``: (x, y, type, value, radius); ``agents``: (x, y, class[, obs_r]).
+
+    A scenario isolates a rule with a partial team (three rovers, no excavator), which can never refine an ore:
+    it asks for that with ``allow_unreachable``."""
     ores, agents = np.asarray(ores, dtype=float), [tuple(a) for a in agents]
     layout = Layout(ore_positions=ores[:, :2], ore_types=ores[:, 2].astype(int), ore_values=ores[:, 3],
                     ore_radii=ores[:, 4], agent_classes=[a[2] for a in agents],
                     agent_starts=[a[:2] for a in agents], obs_radii=[a[3] if len(a) > 3 else 12.0 for a in agents])
-    env = CooperativeMiningEnv(make_config("c3", **config), layout=layout)
+    env = CooperativeMiningEnv(make_config("c3", allow_unreachable=True, **config), layout=layout)
     env.reset(seed=0)
     return env
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -137,9 +138,26 @@ def test_stage_aware_utility_counts_only_ores_at_the_agents_stage():
 def test_sparse_reward_is_phi_on_the_last_step_only_and_truncation_at_max_steps():
     layout = _layout([(50, 50, 0, 4.0, 5.0)], [(50, 50, 0), (50, 50, 1), (50, 50, 2)])
     engine = _engine(layout, coupling=1, max_steps=4)
-    out = [engine.step(_act((0, 0, 1), (0, 0, 1), (0, 0, 1))) for _ in range(5)]
-    assert [o[1].tolist() for o in out] == [[[0.0, 0.0]]] * 3 + [[[4.0, 0.0]]] + [[[0.0, 0.0]]]
-    assert [o[3].item() for o in out] == [False, False, False, True, True]
+    out = [engine.step(_act((0, 0, 1), (0, 0, 1), (0, 0, 1))) for _ in range(4)]
+    assert [o[1].tolist() for o in out] == [[[0.0, 0.0]]] * 3 + [[[4.0, 0.0]]]
+    assert [o[3].item() for o in out] == [False, False, False, True]
+
+
+def test_stepping_an_ended_episode_raises_until_it_is_reset():
+    config = make_config("c3", max_steps=2)
+    engine = BatchedMiningEngine(config, _random_layouts(config, 3, 0))
+    actions = torch.zeros(3, 16, 3)
+    for _ in range(2):
+        engine.step(actions)
+    stages = engine.stages.clone()
+    engine.reset(torch.tensor([False, True, False]))
+    with pytest.raises(RuntimeError, match=re.escape("step() on episode(s) [0, 2] that already reached "
+                                                     "max_steps=2; reset them first")):
+        engine.step(actions)
+    assert engine.t.tolist() == [2, 0, 2] and torch.equal(engine.stages[[0, 2]], stages[[0, 2]])  # untouched
+    engine.reset(torch.tensor([True, False, True]))
+    engine.step(actions)
+    assert engine.t.tolist() == [1, 1, 1]
 
 
 def _random_layouts(config, n, seed):

@@ -29,7 +29,9 @@ def test_make_vec_uses_the_vector_entry_point_with_batched_spaces():
     assert isinstance(envs.unwrapped, MiningVectorEnv)
     assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     assert envs.single_observation_space.shape == (18, 20) and envs.observation_space.shape == (3, 18, 20)
-    assert envs.action_space.shape == (3, 18, 3) and envs.unwrapped.reward_space.shape == (3, 2)
+    assert envs.action_space.shape == (3, 18, 3)
+    assert envs.unwrapped.reward_space.shape == (2,)  # one sub-env's, MO-Gymnasium style
+    assert envs.unwrapped.single_reward_space is envs.unwrapped.reward_space
     obs, infos = envs.reset(seed=1)
     assert envs.observation_space.contains(obs)
     obs, rewards, terminations, truncations, infos = envs.step(envs.action_space.sample())
@@ -37,6 +39,26 @@ def test_make_vec_uses_the_vector_entry_point_with_batched_spaces():
     assert terminations.shape == truncations.shape == (3,) and not terminations.any()
     assert infos["utility"].shape == (3, 18)
     envs.close()
+
+
+def test_mo_gymnasium_vector_wrappers_run_on_it_and_see_its_spaces_as_their_own():
+    from mo_gymnasium.wrappers.vector import MORecordEpisodeStatistics, MOSyncVectorEnv
+
+    kwargs = dict(max_steps=3, coupling=1, presence_only=True, reward_mode="increments")
+    vec = gym.make_vec(C3, num_envs=4, vectorization_mode="vector_entry_point", **kwargs)
+    envs = MORecordEpisodeStatistics(vec)  # reads the number of objectives as reward_space.shape[0]
+    envs.reset(seed=0)
+    total = np.zeros((4, 2))
+    for _ in range(3):
+        _, rewards, _, truncations, infos = envs.step(envs.action_space.sample())
+        total += rewards
+    assert truncations.all() and infos["_episode"].all() and infos["episode"]["l"].tolist() == [3] * 4
+    np.testing.assert_allclose(infos["episode"]["r"], total, rtol=1e-6)
+    np.testing.assert_allclose(total, infos["team_fitness"], rtol=1e-5, atol=1e-6)
+    sync = MOSyncVectorEnv([lambda: gym.make(C3, **kwargs) for _ in range(4)])
+    assert vec.unwrapped.reward_space == sync.reward_space  # one sub-env's Box((2,)), as MO-Gymnasium keeps it
+    envs.close()
+    sync.close()
 
 
 @pytest.mark.parametrize("randomize", [False, True])
@@ -71,6 +93,18 @@ def test_matches_team_views_over_an_episode_and_the_next_step_autoreset(randomiz
                                       np.stack([lay.ore_values for lay in layouts]))
 
 
+def test_next_step_autoreset_of_one_step_episodes():
+    vec = MiningVectorEnv(2, max_steps=1)
+    first, _ = vec.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(2):
+        _, _, _, truncations, infos = vec.step(_actions(rng, 2))
+        assert truncations.all() and infos["_team_fitness"].all()
+        obs, rewards, _, truncations, infos = vec.step(_actions(rng, 2))  # the restart step ends nothing
+        np.testing.assert_array_equal(obs, first)
+        assert not rewards.any() and not truncations.any() and "team_fitness" not in infos
+
+
 def test_same_step_autoreset_returns_the_first_observation_and_keeps_the_last_in_infos():
     vec = MiningVectorEnv(2, max_steps=3, autoreset_mode="SameStep")
     first, _ = vec.reset(seed=0)
@@ -93,9 +127,13 @@ def test_disabled_autoreset_and_masked_reset():
     rng = np.random.default_rng(2)
     for _ in range(2):
         vec.step(_actions(rng, 2))
+    with pytest.raises(RuntimeError, match=r"episode\(s\) \[0, 1\] that already reached max_steps=2"):
+        vec.step(_actions(rng, 2))
     obs, _ = vec.reset(options={"reset_mask": np.array([True, False])})
     np.testing.assert_array_equal(obs[0], first[0])
     assert vec.engine.t.tolist() == [0, 2]
+    with pytest.raises(RuntimeError, match=r"episode\(s\) \[1\]"):
+        vec.step(_actions(rng, 2))
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -103,6 +141,7 @@ def test_disabled_autoreset_and_masked_reset():
     (dict(render_mode="human"), "render_mode"),
     (dict(autoreset_mode="sometimes"), "autoreset_mode"),
     (dict(coupling=0), "coupling"),
+    (dict(composition=(2, 7, 7)), "class rover has 2 agent"),
 ])
 def test_bad_arguments_raise(kwargs, match):
     args = dict(num_envs=2)

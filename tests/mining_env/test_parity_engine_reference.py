@@ -36,7 +36,7 @@ import pytest
 import torch
 
 from mining_env import CooperativeMiningEnv
-from mining_env.config import REFINED, Layout, make_config, sample_layout
+from mining_env.config import MIN_DISTANCE_FLOOR, REFINED, Layout, make_config, sample_layout
 from mining_env.engine import BatchedMiningEngine
 
 N_OPTION_SETS, N_LAYOUTS, N_CHUNKS = 24, 10, 4
@@ -60,13 +60,14 @@ def _option_sets() -> list:
             empty_quadrant_value=float(rng.choice([0.0, 0.0, -1.0])), shared_radius=bool(i % 3 == 0),
             obs_radius_range=(10.0, 30.0) if i % 3 == 1 else (10.0, 14.0), psi=float(rng.choice([8.0, 3.0])),
             utility_weights=tuple((float(w), float(1 - w)) for w in rng.uniform(0, 1, 3)) if i % 2 else
-            make_config(preset).utility_weights, layout_seed=i))
+            make_config(preset).utility_weights, layout_seed=i, allow_unreachable=True))
     return configs
 
 
 def _layouts(config, rng: np.random.Generator) -> list[Layout]:
     """Layouts of ``config``'s sizes whose agent slots hold different classes (a random composition of the
-    same team size, in a random slot order)."""
+    same team size, in a random slot order). A class may be short of the coupling (the option sets allow such
+    teams): its ores still pass the stages that the other classes can do, and those must match too."""
     layouts = []
     s = config.n_agents
     for _ in range(N_LAYOUTS):
@@ -214,3 +215,26 @@ def test_option_sets_cover_every_option():
     assert {c.reward_mode for c in configs} == {"sparse", "increments"}
     assert {c.coupling for c in configs} == {1, 2, 3, 4}
     assert {c.n_agents for c in configs} == {16, 18}
+
+
+def test_agents_and_ores_stacked_in_a_corner_at_the_smallest_floor_stay_finite_and_inside_the_space():
+    """Every object at the sensing agent's own point is the largest reading there is (each term at its bound):
+    both envs stay finite and inside the declared space, float32 rounding of the engine's sums included."""
+    config = make_config("c3", distance_floor=MIN_DISTANCE_FLOOR)
+    rng = np.random.default_rng(0)
+    corner = np.zeros((1, 2))
+    layouts = [Layout(np.repeat(corner, 16, 0), np.repeat([0, 1], 8), rng.uniform(2.0, 8.0, 16), np.full(16, 5.0),
+                      np.repeat([0, 1, 2], [6, 5, 5]), np.repeat(corner, 16, 0), np.full(16, 12.0))
+               for _ in range(100)]
+    engine = BatchedMiningEngine(config, layouts, dtype=torch.float32)
+    into_the_corner = torch.tensor([-1.0, -1.0, -1.0]).expand(len(layouts), 16, 3)  # clamped there, idle
+    engine_obs = [engine.reset().numpy(), engine.step(into_the_corner)[0].numpy()]
+    for i, layout in enumerate(layouts):
+        env = CooperativeMiningEnv(config, layout)
+        space = env.observation_space(env.possible_agents[0])
+        reference_obs = [np.stack(list(env.reset(seed=0)[0].values())),
+                         np.stack(list(env.step(dict.fromkeys(env.agents, np.array([-1.0, -1.0, -1.0],
+                                                                                   np.float32)))[0].values()))]
+        for obs in (*reference_obs, *(o[i] for o in engine_obs)):
+            assert np.isfinite(obs).all() and obs.max() > 1e4  # the ore sensors read near their bound
+            assert all(space.contains(row) for row in obs)
