@@ -127,8 +127,8 @@ class MiningConfig:
     randomize_layout: bool = False
     """Draw a fresh layout at every reset from the env's seeded RNG instead of the fixed ``layout_seed`` one."""
     allow_unreachable: bool = False
-    """Accept a team with a class of fewer than ``coupling`` agents (in ``composition`` or a layout's agent
-    classes). Such a team can never refine an ore, so by default it is an error."""
+    """Accept a team with a class of fewer than ``coupling`` agents (in ``composition``, a layout, or an episode
+    of the batched engine). Such a team can never refine an ore, so by default it is an error."""
 
     def __post_init__(self) -> None:
         for name in ("coupling", "n_iron", "n_calcite", "max_steps", "layout_seed"):

@@ -14,7 +14,9 @@ utilities, class credits and ``Phi`` (float64: to 1e-9; float32: see ``tests/min
   ``K`` ores and ``S`` agents; ore types, values, radii, agent classes per slot, starts and radii may differ.
   The layout is the truth for the team and the ores: ``config``'s ``composition``/``n_iron``/``n_calcite`` and
   ``randomize_layout`` are not read here (the engine plays the layouts it is given; whoever wants fresh
-  layouts draws them with :func:`~mining_env.config.sample_layout` and calls :meth:`set_layouts`).
+  layouts draws them with :func:`~mining_env.config.sample_layout` and calls :meth:`set_layouts`). A layout
+  whose team has a class short of ``coupling`` (it can never refine an ore) raises ``ValueError`` unless
+  ``config.allow_unreachable``: a learner that samples compositions, and so plays such teams on purpose, says so.
 * State tensors: ``positions (B,S,2)``, ``stages (B,K)`` int64, ``t (B,)`` int64, ``class_credits (B,3)``,
   ``team_fitness (B,2)`` (``Phi`` of the current state). Read them freely; an in-place write (``copy_``) sets
   the state. The layouts are readable too: ``ore_positions``, ``ore_types``, ``ore_values``, ``ore_radii``,
@@ -162,6 +164,7 @@ class BatchedMiningEngine:
                 raise ValueError(f"layouts[{i}] has {layout.n_agents} agents and {layout.n_ores} ores; every "
                                  f"episode of this engine has S={self.n_agents} agents and K={self.n_ores} ores")
             layout.check_fits(self.config)
+            layout.check_reachable(self.config)
         if not len(rows):
             return
         rows = rows.to(self.device)

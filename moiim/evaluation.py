@@ -41,6 +41,9 @@ class TeamEvaluator:
 
     def __init__(self, config: MiningConfig, layout: Layout, device: str | torch.device = "cpu",
                  dtype: torch.dtype = torch.float32):
+        # Teams are drawn slot by slot from mu (SPEC 3), so a team may have a class short of the coupling: it
+        # plays and scores 0, which the composition update learns from.
+        config = config.replace(allow_unreachable=True)
         self.config, self.layout, self.device, self.dtype = config, layout, torch.device(device), dtype
         self.bounds = fitness_bounds(layout, config)
         self._engines: dict[int, BatchedMiningEngine] = {}

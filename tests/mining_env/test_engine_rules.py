@@ -24,7 +24,9 @@ def _layout(ores, agents, obs_radius=20.0) -> Layout:
 
 
 def _engine(layout, dtype=torch.float64, **overrides) -> BatchedMiningEngine:
-    return BatchedMiningEngine(make_config("c3", **overrides), layout, dtype=dtype)
+    """These scenarios isolate a rule with a partial team (two rovers, one excavator), which can never refine an
+    ore: they ask for that with ``allow_unreachable``."""
+    return BatchedMiningEngine(make_config("c3", allow_unreachable=True, **overrides), layout, dtype=dtype)
 
 
 def _act(*rows) -> torch.Tensor:
@@ -265,6 +267,22 @@ def test_bad_constructor_arguments_raise(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         BatchedMiningEngine(**args)
+
+
+def test_a_team_short_of_the_coupling_is_rejected_unless_allowed():
+    c3 = make_config("c3")
+    good = _random_layouts(c3, 1, 0)[0]
+    two_rovers = Layout(good.ore_positions, good.ore_types, good.ore_values, good.ore_radii,
+                        np.repeat([0, 1, 2], [2, 7, 7]), good.agent_starts, good.obs_radii)
+    message = re.escape("Layout.agent_classes is invalid ('composition (2, 7, 7)'): class rover has 2 agent(s), "
+                        "fewer than coupling=3")
+    with pytest.raises(ValueError, match=message):
+        BatchedMiningEngine(c3, [good, two_rovers])
+    engine = BatchedMiningEngine(c3, [good, good])
+    with pytest.raises(ValueError, match=message):
+        engine.set_layouts([two_rovers], index=[1])
+    sampled = BatchedMiningEngine(c3.replace(allow_unreachable=True), [good, two_rovers])
+    assert sampled.agent_classes[1].bincount().tolist() == [2, 7, 7]
 
 
 def test_bad_layouts_actions_and_masks_raise():
