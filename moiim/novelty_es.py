@@ -41,12 +41,14 @@ from typing import Any, Callable, NamedTuple
 
 import torch
 
+from moiim.policy import layer_rms
 from moiim.validation import check, is_int
 
 Describe = Callable[[torch.Tensor], tuple[torch.Tensor, int]]
 """``describe(vectors (Z, D)) -> (descriptors (Z, latent_dim), frames used)``."""
 
 UPDATES = ("raw", "ranked")
+NOISE_SCALES = ("absolute", "layer")
 
 _check = partial(check, "ESConfig")
 
@@ -70,6 +72,10 @@ class ESConfig:
     update: str = "raw"
     """``"raw"``: alg. 1 line 4 as the paper writes it. ``"ranked"``: mirrored pairs and centred ranks
     (Conti et al. 2018)."""
+    noise_scale: str = "absolute"
+    """``"absolute"``: ``sigma`` and ``lr`` in weight units (alg. 1). ``"layer"``: in units of each layer's RMS
+    weight in ``theta`` (``moiim.policy.layer_rms``), so that a step changes behaviour as much whatever the scale
+    of the weights; the search runs in those coordinates. [A]"""
 
     def __post_init__(self) -> None:
         _check("population", self.population, is_int(self.population) and self.population >= 2,
@@ -78,6 +84,7 @@ class ESConfig:
         _check("lr", self.lr, _is_positive(self.lr), "expected a finite number > 0")
         _check("k", self.k, is_int(self.k) and self.k >= 1, "expected an integer >= 1")
         _check("update", self.update, self.update in UPDATES, f"expected one of {UPDATES}")
+        _check("noise_scale", self.noise_scale, self.noise_scale in NOISE_SCALES, f"expected one of {NOISE_SCALES}")
         if self.update == "ranked":
             _check("population", self.population, self.population % 2 == 0,
                    'expected an even number with update="ranked" (mirrored pairs)')
@@ -126,11 +133,13 @@ def es_step(theta: torch.Tensor, describe: Describe, archive: torch.Tensor, gene
                       dtype=theta.dtype).to(theta.device)
     if mirrored:
         eps = torch.cat([eps, -eps])  # rows j and j + Z/2 are the pair theta +- sigma eps_j
-    descriptors, frames = describe(theta + sigma * eps)  # alg. 1 line 3
+    # With noise_scale="layer" the step runs in coordinates theta / scale, where each layer's RMS weight is 1.
+    scale = layer_rms(theta) if config.noise_scale == "layer" else torch.ones_like(theta)
+    descriptors, frames = describe(theta + sigma * scale * eps)  # alg. 1 line 3
     if descriptors.shape[0] != z:
         raise ValueError(f"es_step: describe returned {descriptors.shape[0]} descriptors for {z} perturbations")
     novelty = knn_novelty(descriptors.to(theta), archive, config.k)
     # Alg. 1 line 4. With mirroring, sum_i rank_i eps_i over both halves is sum_j (r_j+ - r_j-) eps_j.
     weights = centred_ranks(novelty) if mirrored else novelty
-    new_theta = theta + config.lr / (z * sigma) * (weights @ eps)
+    new_theta = theta + scale * (config.lr / (z * sigma) * (weights @ eps))
     return new_theta, ESStats(novelty.mean().item(), novelty.max().item(), int(frames))

@@ -36,6 +36,16 @@ def n_parameters(hidden: Sequence[int] = HIDDEN_SIZES) -> int:
     return sum(i * o + o for i, o in zip(sizes[:-1], sizes[1:]))
 
 
+def layer_rms(vectors: torch.Tensor, hidden: Sequence[int] = HIDDEN_SIZES, floor: float = 1e-8) -> torch.Tensor:
+    """``(..., D)``: each coordinate of flat ``vectors`` replaced by the root mean square of its layer (the
+    layer's weights and bias together), floored at ``floor``: the scale of a weight in its own layer."""
+    sizes = layer_sizes(hidden)
+    counts = [i * o + o for i, o in zip(sizes[:-1], sizes[1:])]
+    rms = [part.pow(2).mean(-1, keepdim=True).sqrt().clamp(min=floor).expand(part.shape)
+           for part in vectors.split(counts, dim=-1)]
+    return torch.cat(rms, dim=-1)
+
+
 class Actor(nn.Module):
     """``obs (..., 20) -> action (..., 3)`` in ``[-1, 1]``."""
 

@@ -117,3 +117,32 @@ def test_a_describe_that_loses_perturbations_is_refused():
 def test_bad_config_is_refused_with_the_field_named(changes, field):
     with pytest.raises(ValueError, match=f"ESConfig.{field}"):
         ESConfig(**changes)
+
+
+def test_layer_noise_scale_perturbs_and_steps_each_layer_in_units_of_its_rms_weight():
+    from moiim.policy import layer_rms, layer_sizes, n_parameters
+
+    sizes = layer_sizes()
+    counts = [i * o + o for i, o in zip(sizes[:-1], sizes[1:])]
+    theta = torch.cat([torch.full((n,), value) for n, value in zip(counts, (2.0, -0.5, 0.1, 4.0))])
+    torch.testing.assert_close(layer_rms(theta), theta.abs())  # a layer of constant |w| has that RMS
+    assert layer_rms(torch.zeros(n_parameters())).min() > 0  # floored: an all-zero layer is still perturbed
+
+    def seen_and_new(noise_scale):
+        seen = []
+
+        def recording(vectors):
+            seen.append(vectors.clone())
+            moved = vectors[:, :1] - theta[:1]  # novelty = 10 + moved: scaling the noise keeps the ranks
+            return torch.cat([moved, torch.zeros_like(moved)], dim=1), len(vectors)
+
+        config = ESConfig(population=4, sigma=0.1, lr=0.05, update="ranked", noise_scale=noise_scale)
+        new, _ = es_step(theta, recording, torch.tensor([[-10.0, 0.0]]), torch.Generator().manual_seed(0), config)
+        return seen[0] - theta, new - theta
+
+    absolute_noise, absolute_step = seen_and_new("absolute")
+    layer_noise, layer_step = seen_and_new("layer")
+    torch.testing.assert_close(layer_noise, absolute_noise * theta.abs())  # the same draws, scaled per layer
+    assert absolute_step.abs().mean() > 1e-2  # a real step, so the comparison below says something
+    # The same update, scaled per layer (to the rounding of theta + step - theta in float32).
+    torch.testing.assert_close(layer_step, absolute_step * theta.abs(), atol=1e-5, rtol=1e-4)
