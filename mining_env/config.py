@@ -5,7 +5,8 @@ torch engine, so that both read the same validated numbers:
 
 * :class:`MiningConfig` -- the rules and the random draws (SPEC section 1), one documented field each.
   Fields marked [A] are this package's choices where the paper is silent; their defaults follow SPEC.md.
-* :data:`PRESETS` -- ``"c3"`` (paper fig. 3) and ``"c4"`` (paper fig. 4).
+* :data:`PRESETS` -- ``"c3"`` (paper fig. 3) and ``"c4"`` (paper fig. 4), and the ladder's easier rungs ``"c1"``
+  and ``"c2"``.
 * :class:`Layout` -- an explicit world: ore positions, types, values and radii; agent classes, starts and
   observation radii. Tests and users build exact scenarios with it; :func:`sample_layout` draws one.
 * the team objectives and their normalisers (SPEC 1.6), in numpy, for anything that is not batched.
@@ -230,10 +231,15 @@ class MiningConfig:
 
 
 PRESETS: dict[str, MiningConfig] = {
+    "c1": MiningConfig(coupling=1, composition=(2, 2, 2), n_iron=4, n_calcite=4),
+    "c2": MiningConfig(coupling=2, composition=(4, 3, 3), n_iron=6, n_calcite=6),
     "c3": MiningConfig(coupling=3, composition=(6, 5, 5)),
     "c4": MiningConfig(coupling=4, composition=(6, 6, 6)),
 }
-"""The paper's two settings (SPEC 1.2): ``c3`` (fig. 3, 16 agents) and ``c4`` (fig. 4, 18 agents)."""
+"""The paper's two settings (SPEC 1.2), ``c3`` (fig. 3, 16 agents) and ``c4`` (fig. 4, 18 agents), and below them
+the ladder's easier rungs (SPEC 1.7a; ``python -m baselines.ladder``): ``c1`` (coupling 1, 6 agents, 4 + 4 ores) and
+``c2`` (coupling 2, 10 agents, 6 + 6 ores), teams and ores scaled down with the coupling, every other rule the
+paper presets' own."""
 
 
 def make_config(preset: str = "c3", **overrides: Any) -> MiningConfig:
