@@ -216,19 +216,33 @@ RUN_CONTROL_FIELDS = ("total_frames", "checkpoint_every", "checkpoint_minutes")
 the same generations whatever these are."""
 
 _SHARED = dict(shared_class_policy=True, crossover="team", init_scale=10.0)
+_TUNED = dict(_SHARED, es=ESConfig(population=8, sigma=0.2, lr=0.02, update="ranked", noise_scale="layer"))
 
-PRESETS: dict[str, TrainConfig] = {
-    "paper-c3": TrainConfig(env_preset="c3", total_frames=1_500_000),
-    "paper-c4": TrainConfig(env_preset="c4", total_frames=1_500_000),
-    "shared-c3": TrainConfig(env_preset="c3", total_frames=1_500_000, **_SHARED),
-    "shared-c4": TrainConfig(env_preset="c4", total_frames=1_500_000, **_SHARED),
-    "demo": TrainConfig(env_preset="c3", total_frames=250_000, checkpoint_every=10),
-}
-"""``paper-c3`` / ``paper-c4``: the paper's section 4.2 values where it gives them, and SPEC's choices elsewhere.
-``shared-c3`` / ``shared-c4``: the same, with three [A] choices that let a team meet the coupling: one policy per
-class per team (``shared_class_policy``), a crossover that hands the elite's policies on whole
-(``crossover="team"``), and initial actors that move (``init_scale=10``). The README's Status gives what each
-preset measured.
+
+def _presets() -> dict[str, TrainConfig]:
+    from mining_env.config import PRESETS as ENV_PRESETS
+
+    presets = {}
+    for env in ENV_PRESETS:  # every rung of the ladder, c1 to c4
+        presets[f"paper-{env}"] = TrainConfig(env_preset=env, total_frames=1_500_000)
+        presets[f"shared-{env}"] = TrainConfig(env_preset=env, total_frames=1_500_000, **_SHARED)
+        presets[f"tuned-{env}"] = TrainConfig(env_preset=env, total_frames=1_500_000, **_TUNED)
+    presets["demo"] = TrainConfig(env_preset="c3", total_frames=250_000, checkpoint_every=10)
+    return presets
+
+
+PRESETS: dict[str, TrainConfig] = _presets()
+"""Three presets per environment preset (``c1``, ``c2``, ``c3``, ``c4``: the ladder of ``mining_env.config``):
+
+``paper-*``: the paper's section 4.2 values where it gives them, and SPEC's choices elsewhere.
+``shared-*``: the same, with three [A] choices that let a team meet the coupling: one policy per class per team
+(``shared_class_policy``), a crossover that hands the elite's policies on whole (``crossover="team"``), and initial
+actors that move (``init_scale=10``).
+``tuned-*``: ``shared-*`` with an NS-ES whose steps change behaviour at that weight scale: mirrored pairs and
+centred ranks (``update="ranked"``, Conti et al. 2018), ``sigma = 0.2`` in units of each layer's RMS weight
+(``noise_scale="layer"``) and ``lr = 0.02``. With ``shared-*``'s ``sigma = 0.02`` in weight units, an ES product
+moves its parent's actions less than one mainland mutation does (``python -m moiim diagnose``).
+The README's Status gives what each preset measured.
 ``demo``: ``paper-c3`` for 250 k frames, about two minutes on one core (``make demo``), checkpointed every 10
 generations so that a killed demo resumes."""
 
