@@ -1,0 +1,146 @@
+"""``python -m baselines train random-search``: :mod:`baselines.random_search` (SPEC 4.4) as a resumable run.
+
+``baselines.random_search.random_search`` plays a whole budget in one call and returns its curve. A run of the
+protocol (SPEC 4.0) needs a metrics row per batch, checkpoints and ``--resume``, so this adapter plays the same
+search one batch per generation: the same ``torch.Generator`` seeded by ``seed``, the same draws in the same
+order (``random_vectors(batch * S, ...)`` per batch of ``batch_size`` teams, one actor per agent; or one per
+class and team with ``shared_class_policy``), the last batch cut to the teams that fit, so that a run uses
+``floor(total_frames / T) * T`` frames exactly. Its rows equal ``random_search``'s curve (a test checks it).
+
+The search's state is the generator, the counters, the best values so far and the front of every team played
+so far (their Phi and weights): a checkpoint holds all of it. Extending a finished run (``--resume`` with more
+``--frames``) continues the generator where it stopped; its batches then split differently from a run given the
+larger budget at the start, so the two are different (equally random) searches.
+
+Metrics: ``best_refined_fraction``, ``best_phi0_normalised``, ``best_phi1_normalised`` and ``hypervolume`` are
+over every team played so far (the floor is "the best so far against frames"); ``mean_refined_fraction`` is the
+batch's own mean.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+
+from baselines.random_search import RandomSearchConfig
+from baselines.run import RunConfig, check_number, front_indices, front_outputs
+from leaderboard.metrics import hypervolume
+from mining_env.config import N_CLASSES, layout_for_seed
+from moiim.evaluation import TeamEvaluator
+from moiim.policy import n_parameters, random_vectors
+from moiim.validation import check, is_int
+
+
+@dataclass(frozen=True)
+class RandomSearchRunConfig(RunConfig):
+    """A random-search run (SPEC 4.4): fresh random teams, the best so far against frames."""
+
+    batch_size: int = 64
+    """Teams per batch: one engine call and one row of ``metrics.csv``. [A]"""
+    shared_class_policy: bool = False
+    """One actor per class per team, played by every agent of that class, instead of one actor per agent. [A]"""
+    init_scale: float = 1.0
+    """Factor on the actor init's bounds (``moiim.policy.random_vectors``; ``1.0`` is PyTorch's init exactly). [A]"""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        owner = type(self).__name__
+        check(owner, "batch_size", self.batch_size, is_int(self.batch_size) and self.batch_size >= 1,
+              "expected an integer >= 1")
+        check(owner, "shared_class_policy", self.shared_class_policy, isinstance(self.shared_class_policy, bool),
+              "expected True or False")
+        check_number(owner, "init_scale", self.init_scale, 0.0)
+        steps = self.env_config().max_steps
+        check(owner, "total_frames", self.total_frames, self.total_frames >= steps,
+              f"expected at least one episode of max_steps={steps} frames")
+
+    def search_config(self) -> RandomSearchConfig:
+        """The same search as one ``baselines.random_search.random_search`` call."""
+        return RandomSearchConfig(frames=self.total_frames, seed=self.seed, batch_size=self.batch_size,
+                                  shared_class_policy=self.shared_class_policy, init_scale=self.init_scale,
+                                  device=self.device)
+
+
+RANDOM_SEARCH_PRESETS = {"c3": RandomSearchRunConfig(env_preset="c3"), "c4": RandomSearchRunConfig(env_preset="c4")}
+"""``c3`` and ``c4``: the paper's settings, 1.5 M frames, one actor per agent at the actor's own init."""
+
+
+class RandomSearchLearner:
+    ALGORITHM = "random-search"
+    CHECKPOINT_FORMAT = 1
+
+    def __init__(self, config: RandomSearchRunConfig):
+        self.config = config
+        env = config.env_config()
+        self.layout = layout_for_seed(env)
+        self.steps = env.max_steps
+        self.classes = np.array(self.layout.agent_classes, dtype=np.int64)
+        self.evaluator = TeamEvaluator(env, self.layout, torch.device(config.device))
+        self.generator = torch.Generator().manual_seed(config.seed)
+        self.generation = 0
+        self.frames = 0
+        self.teams = 0
+        self.best = np.zeros(3)  # refined fraction, phi0_norm, phi1_norm: the best of any team so far
+        self.batch_mean = 0.0
+        self.front = {"team": np.empty(0, dtype=np.int64), "phi": np.empty((0, 2)), "phi_normalised": np.empty((0, 2)),
+                      "refined_fraction": np.empty(0), "vectors": torch.empty(0, self.layout.n_agents,
+                                                                              n_parameters())}
+
+    def start(self) -> None:
+        self.step()
+
+    def finished(self) -> bool:
+        """No whole episode is left in the budget."""
+        return self.teams >= self.config.total_frames // self.steps
+
+    def step(self) -> None:
+        batch = min(self.config.batch_size, self.config.total_frames // self.steps - self.teams)
+        if batch < 1:
+            raise RuntimeError("random search: no whole episode fits in the budget left")  # train() never asks
+        per_team = N_CLASSES if self.config.shared_class_policy else self.layout.n_agents
+        vectors = random_vectors(batch * per_team, self.generator, scale=self.config.init_scale)
+        if self.config.shared_class_policy:  # every slot plays its team's actor of its class
+            vectors = vectors.reshape(batch, N_CLASSES, -1)[:, self.classes].reshape(batch * self.layout.n_agents, -1)
+        evaluation = self.evaluator.evaluate(np.tile(self.classes, (batch, 1)), vectors)
+        self.frames += evaluation.frames
+        played = np.arange(self.teams, self.teams + batch)  # every team's number in the order of play
+        self.teams += batch
+        self.generation += 1
+        self.batch_mean = float(evaluation.refined_fraction.mean())
+        self.best = np.maximum(self.best, [evaluation.refined_fraction.max(), *evaluation.phi_normalised.max(axis=0)])
+        merged = {"team": np.concatenate([self.front["team"], played]),
+                  "phi": np.vstack([self.front["phi"], evaluation.phi]),
+                  "phi_normalised": np.vstack([self.front["phi_normalised"], evaluation.phi_normalised]),
+                  "refined_fraction": np.concatenate([self.front["refined_fraction"], evaluation.refined_fraction]),
+                  "vectors": torch.cat([self.front["vectors"], vectors.reshape(batch, self.layout.n_agents, -1)])}
+        keep = front_indices(merged["phi_normalised"])
+        self.front = {name: value[keep] for name, value in merged.items()}
+
+    def metrics_row(self) -> dict[str, Any]:
+        points = self.front["phi_normalised"]
+        return {"best_refined_fraction": float(self.best[0]), "mean_refined_fraction": self.batch_mean,
+                "hypervolume": hypervolume(points), "best_phi0_normalised": float(self.best[1]),
+                "best_phi1_normalised": float(self.best[2]), "front_size": len(points)}
+
+    def pareto_front(self) -> tuple[pd.DataFrame, dict]:
+        """The non-dominated teams of every team played (one per distinct point), by the first objective."""
+        n = len(self.front["phi"])
+        return front_outputs(self.front["phi"], self.front["phi_normalised"], self.front["refined_fraction"],
+                             np.tile(self.classes, (n, 1)), self.front["vectors"], teams=self.front["team"])
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"generator": self.generator.get_state(), "teams": self.teams, "batch_mean": self.batch_mean,
+                "best": torch.from_numpy(self.best.copy()),
+                "front": {name: value.clone() if isinstance(value, torch.Tensor) else torch.from_numpy(value.copy())
+                          for name, value in self.front.items()}}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.generator.set_state(state["generator"])
+        self.teams, self.batch_mean = state["teams"], state["batch_mean"]
+        self.best = state["best"].numpy().copy()
+        self.front = {name: value.clone() if name == "vectors" else value.numpy().copy()
+                      for name, value in state["front"].items()}
