@@ -53,7 +53,9 @@ def kill_after_rows(algorithm, config, out: Path, rows: int) -> list[str]:
 
 @pytest.mark.parametrize("algorithm", list(LEARNERS))
 def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path, algorithm):
-    config = tiny(algorithm, total_frames=12 * FRAMES_PER_GENERATION)
+    # random search's batches are fast: more of them, so that the kill comes well before the end under any load
+    generations = 25 if algorithm == "random-search" else 12
+    config = tiny(algorithm, total_frames=generations * FRAMES_PER_GENERATION)
     reference = train(LEARNERS[algorithm].learner, config, tmp_path / "reference", progress=False)
     killed = tmp_path / "killed"
     command = kill_after_rows(algorithm, config, killed, 4)
