@@ -25,6 +25,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/reference_env.py
 	$(PY) benchmarks/engine.py
 	$(PY) benchmarks/training.py
+	$(PY) benchmarks/training_baselines.py
 
 clean:
 	rm -rf $(VENV) runs
