@@ -117,8 +117,9 @@ def main(argv: list[str] | None = None) -> int:
                                                     "(default: c3)")
     run.add_argument("--seed", type=int, default=None, help="seeds the layout and the run (default: 0)")
     run.add_argument("--frames", type=_frames, default=None,
-                     help="total environment steps (default: the preset's, 1.5e6); NSGA-II and SPEA2 end at the end "
-                          "of the generation that reaches them, so they may run up to one generation past")
+                     help="total environment steps (default: the preset's, 1.5e6); every learner but random-search "
+                          "ends at the end of the generation that reaches them, so it may run up to one generation "
+                          "past")
     run.add_argument("--device", default=None, help="torch device (default: cpu)")
     run.add_argument("--env", type=_env_override, action="append", default=[], metavar="FIELD=VALUE",
                      help="override a field of the environment's config (repeatable), e.g. presence_only=true")
@@ -181,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
         config = _config(run, args, spec, _preset(run, args), run_control)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     metrics = train(spec.learner, config, args.out, resume=args.resume, progress=not args.quiet)
+    if spec.finish is not None:
+        spec.finish(args.out)
     last = metrics.iloc[-1]
     ends = "a run ends at a whole generation" if spec.whole_generations else "whole episodes"
     print(f"{args.out}: {args.algorithm}, {int(last['generation'])} generations, {int(last['frames'])} frames (asked "

@@ -1,16 +1,19 @@
 """The learners of ``python -m baselines train ALGO``: each one's learner class, config class and presets.
 
-A new learner (MO-AIM, MRL) slots in with one :class:`LearnerSpec` in :data:`LEARNERS`: a class that implements
+A learner slots in with one :class:`LearnerSpec` in :data:`LEARNERS`: a class that implements
 ``baselines.run.Learner`` and a config that extends ``baselines.run.RunConfig``, with presets ``c3`` and ``c4``.
-Until then its name stays in :data:`NOT_IMPLEMENTED`, so that the command line lists it and says so.
+A name of SPEC 4.0 without one stays in :data:`NOT_IMPLEMENTED`, so that the command line lists it and says so.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from pathlib import Path
+from typing import Any, Callable
 
 from baselines.evolution import NSGA2_PRESETS, SPEA2_PRESETS, NSGA2Config, NSGA2Learner, SPEA2Config, SPEA2Learner
+from baselines.moaim import MOAIM_PRESETS, MOAIMConfig, MOAIMLearner, write_lineage
+from baselines.mrl import MRL_PRESETS, MRLConfig, MRLLearner
 from baselines.run import RunConfig
 from baselines.search import RANDOM_SEARCH_PRESETS, RandomSearchLearner, RandomSearchRunConfig
 
@@ -29,6 +32,9 @@ class LearnerSpec:
     """Whether the learner plays a composition drawn from ``mu`` (``--mu``, ``--mu-from``)."""
     whole_generations: bool = True
     """Whether a run ends at the end of the generation that reaches ``--frames`` (else exactly at it)."""
+    finish: Callable[[Path], None] | None = None
+    """Writes the learner's own files into the run directory once ``baselines.run.train`` has returned (from the
+    final checkpoint), e.g. MO-AIM's ``lineage.csv``."""
 
 
 LEARNERS: dict[str, LearnerSpec] = {
@@ -36,14 +42,17 @@ LEARNERS: dict[str, LearnerSpec] = {
                          "NSGA-II over whole teams, pymoo ask and tell (SPEC 4.1)", has_mu=True),
     "spea2": LearnerSpec(SPEA2Learner, SPEA2Config, SPEA2_PRESETS,
                          "SPEA2 over whole teams, pymoo ask and tell (SPEC 4.1)", has_mu=True),
+    "moaim": LearnerSpec(MOAIMLearner, MOAIMConfig, MOAIM_PRESETS,
+                         "MO-AIM: PPO islands on the class utility with a PCA behaviour archive, three NSGA-II "
+                         "mainlands, a softmax per island over them (SPEC 4.2)", finish=write_lineage),
+    "mrl": LearnerSpec(MRLLearner, MRLConfig, MRL_PRESETS,
+                       "MRL: three islands, per-class softmax weights over them, PPO on fitness and utility "
+                       "(SPEC 4.3)"),
     "random-search": LearnerSpec(RandomSearchLearner, RandomSearchRunConfig, RANDOM_SEARCH_PRESETS,
                                  "fresh random teams, the best so far: the floor (SPEC 4.4)",
                                  whole_generations=False),
 }
-NOT_IMPLEMENTED: dict[str, str] = {
-    "moaim": "MO-AIM (SPEC 4.2)",
-    "mrl": "MRL, Malthusian reinforcement learning (SPEC 4.3)",
-}
+NOT_IMPLEMENTED: dict[str, str] = {}
 ALGORITHMS = ("nsga2", "spea2", "moaim", "mrl", "random-search")
 """Every ``ALGO`` of SPEC 4.0, in its order."""
 

@@ -23,6 +23,8 @@ SCORING = {"coupling": 1, "presence_only": True}
 TINY = {"nsga2": {"population_size": 4, "init_scale": 10.0}, "spea2": {"population_size": 4, "init_scale": 10.0},
         "random-search": {"batch_size": 4, "init_scale": 10.0}}
 FRAMES_PER_GENERATION = 4 * 50
+FIXED_GENERATIONS = [name for name in LEARNERS if name in TINY]
+"""The learners whose generations are 4 episodes here; MO-AIM's and MRL's runs are tested in test_moaim_mrl_cli."""
 
 
 def tiny(algorithm, **changes):
@@ -51,7 +53,7 @@ def kill_after_rows(algorithm, config, out: Path, rows: int) -> list[str]:
     return command
 
 
-@pytest.mark.parametrize("algorithm", list(LEARNERS))
+@pytest.mark.parametrize("algorithm", FIXED_GENERATIONS)
 def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path, algorithm):
     # random search's batches are fast: more of them, so that the kill comes well before the end under any load
     generations = 25 if algorithm == "random-search" else 12
@@ -75,7 +77,7 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path, algorithm):
         assert all(torch.equal(state["survival"][key], same["survival"][key]) for key in state["survival"])
 
 
-@pytest.mark.parametrize("algorithm", list(LEARNERS))
+@pytest.mark.parametrize("algorithm", FIXED_GENERATIONS)
 def test_every_learner_writes_the_run_directory_of_the_protocol(tmp_path, algorithm):
     train(LEARNERS[algorithm].learner, tiny(algorithm, total_frames=3 * FRAMES_PER_GENERATION), tmp_path,
           progress=False)
@@ -124,12 +126,12 @@ def test_help_lists_every_learner_its_presets_and_fields(capsys):
     text = " ".join(capsys.readouterr().out.split())
     for name in ALGORITHMS:
         assert f"{name}:" in text
-    assert "moaim: MO-AIM (SPEC 4.2), not implemented yet" in text and "presets c3, c4" in text
+    assert "moaim: MO-AIM" in text and "mrl: MRL" in text and "presets c3, c4" in text
     assert "population_size = 20" in text and "batch_size = 64" in text and "[A" in text
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["train", "moaim"], "not implemented yet"), (["train", "mrl"], "not implemented yet"),
+    (["train", "moaim", "--mu", "1,1,1"], "not to moaim"), (["train", "mrl", "--set", "n_islands=0"], "n_islands=0"),
     (["train", "nsga2", "--preset", "c9"], "unknown to nsga2"),
     (["train", "nsga2", "--mu", "1,2"], "three non-negative weights"),
     (["train", "nsga2", "--mu", "1,1,1", "--mu-from", "x"], "not allowed with"),
