@@ -204,11 +204,12 @@ class MRLLearner:
         buffers = [RolloutBuffer(steps, venv.observation_space, venv.action_space, device="cpu",
                                  gamma=cfg.ppo_gamma, gae_lambda=cfg.ppo_gae_lambda, n_envs=len(r)) for r in rows]
         returns = np.zeros(venv.num_envs)
+        for model in models:
+            model.policy.set_training_mode(False)
         obs, starts = venv.reset(), np.ones(venv.num_envs, dtype=bool)
         for _ in range(steps):
             actions, values, log_probs = np.zeros((venv.num_envs, 3), dtype=np.float32), [], []
             for model, r in zip(models, rows):
-                model.policy.set_training_mode(False)
                 with torch.no_grad():
                     a, v, logp = model.policy(torch.as_tensor(obs[r]))
                 actions[r] = a.numpy()
