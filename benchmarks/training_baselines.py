@@ -6,9 +6,9 @@
 
 Each learner of ``python -m baselines train`` runs ``baselines.run.train`` end to end on its preset for about
 ``--frames`` frames (whole generations) in a temporary directory, beside MOI-IM's ``moiim.train.train`` on
-``paper-<preset>``; the table gives frames per second and the share of the wall time spent playing episodes
-on the batched engine (``moiim.evaluation.TeamEvaluator.evaluate``; MOI-IM's island rollouts are not counted
-there). ``moaim`` and ``mrl`` are listed once they are implemented.
+``paper-<preset>``; the table gives frames per second, the share of the wall time spent playing teams' episodes
+on the batched engine (``moiim.evaluation.TeamEvaluator.evaluate``: the mainlands, MRL's island teams; not the
+islands' own rollouts) and the share spent in SB3's PPO updates (``PPO.train``: MO-AIM's and MRL's islands).
 """
 
 from __future__ import annotations
@@ -42,9 +42,20 @@ def main() -> None:
         return out
 
     TeamEvaluator.evaluate = timed
+    from stable_baselines3 import PPO
+
+    updating = {"seconds": 0.0}
+    ppo_train = PPO.train
+
+    def timed_train(self):
+        started = time.perf_counter()
+        ppo_train(self)
+        updating["seconds"] += time.perf_counter() - started
+
+    PPO.train = timed_train
     rows = []
     for name in args.learners:
-        playing["seconds"] = 0.0
+        playing["seconds"] = updating["seconds"] = 0.0
         with tempfile.TemporaryDirectory() as out:
             started = time.perf_counter()
             if name == "moiim":
@@ -60,13 +71,14 @@ def main() -> None:
                 label = f"{name} ({args.preset})"
             wall = time.perf_counter() - started
         frames = int(metrics["frames"].iloc[-1])
-        rows.append((label, frames, len(metrics), wall, playing["seconds"]))
+        rows.append((label, frames, len(metrics), wall, playing["seconds"], updating["seconds"]))
 
     print(f"training on {args.preset}, 1 torch thread, about {args.frames:,} frames each, files and checkpoints "
           f"included")
-    print(f"{'learner':<24}{'frames':>9}{'gens':>6}{'seconds':>9}{'frames/s':>10}{'playing':>9}")
-    for label, frames, generations, wall, seconds in rows:
-        print(f"{label:<24}{frames:>9,}{generations:>6}{wall:>9.1f}{frames / wall:>10,.0f}{seconds / wall:>9.0%}")
+    print(f"{'learner':<24}{'frames':>9}{'gens':>6}{'seconds':>9}{'frames/s':>10}{'playing':>9}{'PPO':>6}")
+    for label, frames, generations, wall, seconds, ppo in rows:
+        print(f"{label:<24}{frames:>9,}{generations:>6}{wall:>9.1f}{frames / wall:>10,.0f}{seconds / wall:>9.0%}"
+              f"{ppo / wall:>6.0%}")
 
 
 if __name__ == "__main__":
