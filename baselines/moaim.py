@@ -62,15 +62,9 @@ from moiim.evaluation import TeamEvaluator
 from moiim.mainland import CROSSOVERS, next_generation, mutate
 from moiim.policy import n_parameters, random_vectors
 from moiim.registry import PolicyRegistry
-from moiim.storage import load_checkpoint, write_csv_atomic
+from moiim.storage import load_checkpoint
 from moiim.teams import Teams
 from moiim.validation import check, is_int
-
-ISLAND_PRODUCT = "ddpg"
-"""The registry origin the islands' PPO products are registered under: ``moiim.registry`` knows MOI-IM's origins
-only, and ``ddpg`` is its "gradient learner's product on an island, with its parent"; ``lineage.csv`` names them
-``mutation+ppo``."""
-
 
 @dataclass(frozen=True)
 class MOAIMConfig(PolicyGradientConfig):
@@ -259,7 +253,7 @@ class MOAIMLearner:
             model.learn(total_timesteps=cfg.ppo_rollouts * model.n_steps * island.venv.num_envs)
         self.frames += island.venv.frames - frames_before
         island.iterations += 1
-        return int(self.registry.add(actor_vector(model.policy), island.cls, ISLAND_PRODUCT, self.generation,
+        return int(self.registry.add(actor_vector(model.policy), island.cls, "mutation+ppo", self.generation,
                                      [[parent]])[0])
 
     def _describe(self, island: _Island, vectors: torch.Tensor):
@@ -338,12 +332,6 @@ class MOAIMLearner:
                              self.last["refined_fraction"][on_front], teams.classes[on_front], vectors,
                              teams=on_front)
 
-    def lineage(self) -> pd.DataFrame:
-        """``moiim.registry``'s lineage, the islands' products named ``mutation+ppo``."""
-        table = self.registry.lineage()
-        table.loc[table["origin"] == ISLAND_PRODUCT, "origin"] = "mutation+ppo"
-        return table
-
     # -- checkpoints ------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         def teams(items):
@@ -376,6 +364,4 @@ def write_lineage(out: str | Path) -> None:
     it at the end of every run; ``baselines.run.train`` has no hook for a learner's own files)."""
     out = Path(out)
     state = load_checkpoint(out / "checkpoint.pt")
-    learner = MOAIMLearner.__new__(MOAIMLearner)
-    learner.registry = PolicyRegistry.from_state_dict(state["learner"]["registry"])
-    write_csv_atomic(out / "lineage.csv", learner.lineage())
+    PolicyRegistry.from_state_dict(state["learner"]["registry"]).write_lineage(out / "lineage.csv")

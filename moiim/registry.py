@@ -15,6 +15,7 @@ origin                      parents
 ``crossover+mutation``      2       both: the crossover child was mutated before it ever played
 ``es``                      1       the island's NS-ES result, from the policy the strategy ``chi`` drew
 ``ddpg``                    0 or 1  the island's DDPG actor (its previous snapshot as parent, if any)
+``mutation+ppo``            1       an island's mutated policy improved by PPO (MO-AIM's islands, SPEC 4.2)
 ==========================  ======  ==========================================================================
 
 The registry also keeps, per policy, the number of mainland teams it played in and the sum of the ``Phi`` it
@@ -39,11 +40,12 @@ from mining_env.config import CLASS_NAMES, N_CLASSES
 from moiim.storage import write_csv_atomic
 from moiim.teams import Teams
 
-ORIGINS: tuple[str, ...] = ("init", "crossover", "mutation", "crossover+mutation", "es", "ddpg")
-ISLAND_ORIGINS: tuple[str, ...] = ("es", "ddpg")
-"""The origins of the policies the islands make (alg. 4, line 7)."""
+ORIGINS: tuple[str, ...] = ("init", "crossover", "mutation", "crossover+mutation", "es", "ddpg", "mutation+ppo")
+ISLAND_ORIGINS: tuple[str, ...] = ("es", "ddpg", "mutation+ppo")
+"""The origins of the policies islands make (MOI-IM's alg. 4, line 7; MO-AIM's islands)."""
 PARENT_COUNTS: dict[str, tuple[int, ...]] = {
     "init": (0,), "crossover": (2,), "mutation": (1,), "crossover+mutation": (2,), "es": (1,), "ddpg": (0, 1),
+    "mutation+ppo": (1,),
 }
 """Allowed numbers of parents per origin."""
 

@@ -67,7 +67,7 @@ def test_frames_are_every_engine_step_of_mainlands_ppo_rollouts_and_descriptions
 def test_an_island_iteration_is_a_perturbed_actor_improved_by_ppo(monkeypatch):
     learner = MOAIMLearner(tiny())
     learner.start()
-    lineage = learner.lineage()
+    lineage = learner.registry.lineage()
     for island in learner.islands:
         assert len(island.ids) == 4 and island.iterations == 1  # 3 random actors and one product
         product = int(island.ids[-1])
