@@ -9,8 +9,10 @@ from __future__ import annotations
 import numpy as np
 import moocore
 
-HV_REFERENCE = (0.0, 0.0)
-"""Reference point of the hypervolume of normalised Phi [A]."""
+HV_REFERENCE = (-0.1, -0.1)
+"""Reference point of the hypervolume of normalised Phi (SPEC 5) [A]: 10 % beyond the worst value of each
+objective, so that a front on an axis (teams that refine one ore type only) is not scored 0 like an empty set;
+a front at ``(0, 0)`` scores 0.01."""
 
 
 def _points(points: np.ndarray) -> np.ndarray:

@@ -12,12 +12,16 @@ unit_points = arrays(np.float64, st.tuples(st.integers(1, 12), st.just(2)),
 
 def test_hypervolume_of_a_staircase():
     # Two boxes [0,1]x[0,0.5] and [0,0.5]x[0,1] overlap in [0,0.5]^2: 0.5 + 0.5 - 0.25.
-    assert hypervolume(np.array([[1.0, 0.5], [0.5, 1.0]])) == pytest.approx(0.75)
+    assert hypervolume(np.array([[1.0, 0.5], [0.5, 1.0]]), reference=(0.0, 0.0)) == pytest.approx(0.75)
+    # From SPEC 5's (-0.1, -0.1): [-0.1, 1] x [-0.1, 0.5] plus the part of [-0.1, 0.5] x [-0.1, 1] above it.
+    assert hypervolume(np.array([[1.0, 0.5], [0.5, 1.0]])) == pytest.approx(1.1 * 0.6 + 0.6 * 0.5)
 
 
-def test_hypervolume_ignores_points_on_the_reference_axes():
-    assert hypervolume(np.array([[1.0, 0.0], [0.0, 1.0]])) == 0.0
+def test_a_front_on_the_axes_scores_above_an_empty_one():
+    assert hypervolume(np.array([[0.0, 0.0]])) == pytest.approx(0.01)  # SPEC 5's floor
+    assert hypervolume(np.array([[1.0, 0.0], [0.0, 1.0]])) == pytest.approx(1.1 * 0.1 + 0.1 * 1.0)
     assert hypervolume(np.zeros((0, 2))) == 0.0
+    assert hypervolume(np.array([[1.0, 0.0], [0.0, 1.0]]), reference=(0.0, 0.0)) == 0.0  # on the reference axes
 
 
 def test_pareto_front_drops_dominated_and_duplicate_points():
