@@ -1,7 +1,7 @@
-"""Softmax weights over islands or mainlands and their entropy-regularised update (MO-AIM, MRL; SPEC 4.2, 4.3).
+"""Where agents or policies go under softmax weights over islands or mainlands (MO-AIM, MRL; SPEC 4.2, 4.3).
 
-The update is MOI-IM's (``moiim.composition``: alg. 2, line 12), over any number of options instead of the
-three classes:
+The weights and their update are MOI-IM's (``moiim.composition``: alg. 2, line 12, ``softmax`` and
+``update_weights``), over any number of options instead of the three classes:
 
     mu = softmax(w),    w <- w + alpha * J^T (f - nu * log mu),    J = diag(mu) - mu mu^T,
 
@@ -16,44 +16,9 @@ from __future__ import annotations
 import numpy as np
 
 
-def _vector(name: str, value: np.ndarray, n: int | None = None) -> np.ndarray:
-    v = np.asarray(value, dtype=np.float64)
-    if v.ndim != 1 or len(v) < 1 or (n is not None and len(v) != n) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{name}={value!r} is invalid: expected {n or 'one or more'} finite numbers, one per option")
-    return v
-
-
-def softmax(w: np.ndarray) -> np.ndarray:
-    w = _vector("w", w)
-    e = np.exp(w - w.max())
-    return e / e.sum()
-
-
-def objective(w: np.ndarray, f: np.ndarray, nu: float = 0.01) -> float:
-    """``L(w) = mu . f + nu * H(mu)``."""
-    mu = softmax(w)
-    f = _vector("f", f, len(mu))
-    return float(mu @ f - nu * (mu * np.log(mu)).sum())
-
-
-def gradient(w: np.ndarray, f: np.ndarray, nu: float = 0.01) -> np.ndarray:
-    """``J^T (f - nu log mu)`` (= ``grad L``)."""
-    mu = softmax(w)
-    f = _vector("f", f, len(mu))
-    return (np.diag(mu) - np.outer(mu, mu)).T @ (f - nu * np.log(mu))
-
-
-def update(w: np.ndarray, f: np.ndarray, alpha: float = 1e-5, nu: float = 0.01) -> np.ndarray:
-    """``w + alpha * J^T (f - nu log mu)`` (a new array)."""
-    for name, value in (("alpha", alpha), ("nu", nu)):
-        if not (np.isfinite(value) and value >= 0):
-            raise ValueError(f"{name}={value!r} is invalid: expected a finite number >= 0")
-    return _vector("w", w) + alpha * gradient(w, f, nu)
-
-
 def allocate(mu: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     """``(n,)`` options drawn independently from ``Categorical(mu)``."""
-    mu = _vector("mu", mu)
-    if (mu < 0).any() or abs(mu.sum() - 1) > 1e-6:
+    mu = np.asarray(mu, dtype=np.float64)
+    if mu.ndim != 1 or len(mu) < 1 or not np.all(np.isfinite(mu)) or (mu < 0).any() or abs(mu.sum() - 1) > 1e-6:
         raise ValueError(f"mu={mu.tolist()} is invalid: expected probabilities summing to 1")
     return rng.choice(len(mu), size=int(n), p=mu / mu.sum())

@@ -22,7 +22,7 @@ One generation (one ``metrics.csv`` row):
    set (the last ``dataset_capacity`` descriptors) and rebuilds its population as an unstructured archive in it
    (``baselines.behaviour.unstructured_archive``: the higher-utility actor wins where two overlap; the overlap
    distance is ``archive_threshold`` times the data set's spread in the space, and the archive holds at most
-   ``archive_capacity``) [A]; each island's ``mu`` over the mainlands moves by ``baselines.allocation.update``
+   ``archive_capacity``) [A]; each island's ``mu`` over the mainlands moves by ``moiim.composition.update_weights``
    with the period's utilities; then each mainland keeps its elites and the rest of its teams are drawn from the
    islands by ``mu``: every actor of island ``c`` is allocated to one mainland drawn from ``mu_c``, and a class-``c``
    slot of a new team on mainland ``m`` takes an actor uniformly from those allocated to ``m`` (from the whole
@@ -58,6 +58,7 @@ from baselines.policy_gradient import AgentVecEnv, PolicyGradientConfig, actor_v
 from baselines.run import check_number, front_indices, front_outputs, team_metrics
 from mining_env.config import CLASS_NAMES, N_CLASSES, layout_for_seed
 from mining_env.engine import BatchedMiningEngine
+from moiim import composition
 from moiim.evaluation import TeamEvaluator
 from moiim.mainland import CROSSOVERS, next_generation, mutate
 from moiim.policy import n_parameters, random_vectors
@@ -278,9 +279,9 @@ class MOAIMLearner:
             island.ids, island.descriptors, island.utility = \
                 island.ids[kept], island.descriptors[kept], island.utility[kept]
         for c in range(N_CLASSES):
-            self.w[c] = allocation.update(self.w[c], self.period_utility[c], cfg.mu_learning_rate, cfg.mu_entropy)
+            self.w[c] = composition.update_weights(self.w[c], self.period_utility[c], cfg.mu_learning_rate, cfg.mu_entropy)
         self.period_utility[:] = 0.0
-        allocated = [allocation.allocate(allocation.softmax(self.w[c]), len(self.islands[c].ids), self.rng)
+        allocated = [allocation.allocate(composition.softmax(self.w[c]), len(self.islands[c].ids), self.rng)
                      for c in range(N_CLASSES)]
         self.teams = [Teams.concatenate([teams[:cfg.n_elites],
                                          self._draw_teams(cfg.population_size - cfg.n_elites, m, allocated)])
@@ -317,7 +318,7 @@ class MOAIMLearner:
             row[f"best_refined_fraction_mainland{m}"] = float(self.last["refined_fraction"][m * size:(m + 1) * size]
                                                               .max())
         for c, name in enumerate(CLASS_NAMES):
-            for m, p in enumerate(allocation.softmax(self.w[c])):
+            for m, p in enumerate(composition.softmax(self.w[c])):
                 row[f"mu_{name}_mainland{m}"] = float(p)
             row[f"island_population_{name}"] = len(self.islands[c].ids)
             row[f"island_utility_{name}"] = self.islands[c].last_product_utility

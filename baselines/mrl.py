@@ -24,7 +24,7 @@ One ecological step (one ``metrics.csv`` row):
    with one policy, and on an MRL island three policies act in the same episodes and learn at the same time
    (independent learners, as MRL's). Each policy keeps its own value network and Adam across steps.
 4. Island fitness of class ``c`` on island ``i``: the mean return (the reward above summed over an episode) of
-   the class-``c`` agents there; ``w_c`` moves by ``baselines.allocation.update`` (``alpha = 1e-5``,
+   the class-``c`` agents there; ``w_c`` moves by ``moiim.composition.update_weights`` (``alpha = 1e-5``,
    ``nu = 0.01``).
 5. The report: each island's team (its three policies, deterministic, in the preset's composition) plays one
    episode on the run's layout; ``best_refined_fraction`` and the best normalised objectives are the best
@@ -57,6 +57,7 @@ from baselines.run import check_number, front_indices, front_outputs
 from leaderboard.metrics import hypervolume
 from mining_env.config import CLASS_NAMES, N_CLASSES, Layout, fitness_bounds, layout_for_seed
 from mining_env.engine import BatchedMiningEngine
+from moiim import composition
 from moiim.evaluation import TeamEvaluator
 from moiim.policy import n_parameters, random_vectors
 from moiim.validation import check, is_int
@@ -157,7 +158,7 @@ class MRLLearner:
 
     def step(self) -> None:
         cfg = self.config
-        picks = [allocation.allocate(allocation.softmax(self.w[c]), len(self.roster[c]["radii"]), self.rng)
+        picks = [allocation.allocate(composition.softmax(self.w[c]), len(self.roster[c]["radii"]), self.rng)
                  for c in range(N_CLASSES)]
         returns = np.zeros((N_CLASSES, cfg.n_islands))
         for i in range(cfg.n_islands):
@@ -167,7 +168,7 @@ class MRLLearner:
                 returns[:, i] = self._island_step(i, layout)
         self.island_fitness = returns
         for c in range(N_CLASSES):
-            self.w[c] = allocation.update(self.w[c], returns[c], cfg.mu_learning_rate, cfg.mu_entropy)
+            self.w[c] = composition.update_weights(self.w[c], returns[c], cfg.mu_learning_rate, cfg.mu_entropy)
         self._report()
         self.generation += 1
 
@@ -270,7 +271,7 @@ class MRLLearner:
         for i in range(self.config.n_islands):
             row[f"refined_fraction_island{i}"] = float(refined[i])
         for c, name in enumerate(CLASS_NAMES):
-            for i, p in enumerate(allocation.softmax(self.w[c])):
+            for i, p in enumerate(composition.softmax(self.w[c])):
                 row[f"mu_{name}_island{i}"] = float(p)
             for i in range(self.config.n_islands):
                 row[f"agents_{name}_island{i}"] = int(self.landed[c, i])

@@ -17,19 +17,22 @@ the expected class credit of one slot plus ``nu`` times the entropy of ``mu``: `
 and ``J^T 1 = mu - mu (1^T mu) = 0``, so ``grad_w L = J^T f - nu J^T log mu`` (``f`` held fixed). The entropy
 term keeps every class in the teams (paper 3.3). :func:`composition_objective` is ``L``; a test compares
 :func:`composition_gradient` with its finite differences.
+
+Nothing here depends on there being three options: MO-AIM's softmax over its mainlands and MRL's over its islands
+(SPEC 4.2, 4.3) are this update over their own options (``baselines.moaim``, ``baselines.mrl``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from mining_env.config import N_CLASSES
 
-
-def _vector(name: str, value: np.ndarray) -> np.ndarray:
+def _vector(name: str, value: np.ndarray, n: int | None = None) -> np.ndarray:
+    """``value`` as a float64 vector of one or more finite numbers (``n`` of them, when given)."""
     v = np.asarray(value, dtype=np.float64)
-    if v.shape != (N_CLASSES,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{name}={value!r} is invalid: expected {N_CLASSES} finite numbers, one per class")
+    if v.ndim != 1 or len(v) < 1 or (n is not None and len(v) != n) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name}={value!r} is invalid: expected {n or 'one or more'} finite numbers, one per "
+                         "option (class, mainland or island)")
     return v
 
 
@@ -42,13 +45,15 @@ def softmax(w: np.ndarray) -> np.ndarray:
 
 def composition_objective(w: np.ndarray, f: np.ndarray, nu: float = 0.01) -> float:
     """``L(w) = mu . f + nu * H(mu)``, the objective the update ascends."""
-    mu, f = softmax(w), _vector("f", f)
+    mu = softmax(w)
+    f = _vector("f", f, len(mu))
     return float(mu @ f - nu * (mu * np.log(mu)).sum())
 
 
 def composition_gradient(w: np.ndarray, f: np.ndarray, nu: float = 0.01) -> np.ndarray:
     """``J^T (f - nu log mu)`` with ``J = diag(mu) - mu mu^T``: the bracket of alg. 2, line 12 (= grad L)."""
-    mu, f = softmax(w), _vector("f", f)
+    mu = softmax(w)
+    f = _vector("f", f, len(mu))
     jacobian = np.diag(mu) - np.outer(mu, mu)
     return jacobian.T @ (f - nu * np.log(mu))
 

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from baselines import allocation
+from moiim import composition
 from baselines.moaim import MOAIMConfig, MOAIMLearner
 from baselines.policy_gradient import actor_vector
 from baselines.run import train
@@ -83,7 +84,7 @@ def test_an_island_iteration_is_a_perturbed_actor_improved_by_ppo(monkeypatch):
 
 def test_each_island_s_mu_over_the_mainlands_follows_the_utility_summed_on_each(monkeypatch):
     utilities, updates = [], []
-    evaluate, update = TeamEvaluator.evaluate, allocation.update
+    evaluate, update = TeamEvaluator.evaluate, composition.update_weights
 
     def recording_evaluate(self, classes, vectors, record=False):
         out = evaluate(self, classes, vectors, record)
@@ -96,7 +97,7 @@ def test_each_island_s_mu_over_the_mainlands_follows_the_utility_summed_on_each(
         return update(w, f, alpha, nu)
 
     monkeypatch.setattr(TeamEvaluator, "evaluate", recording_evaluate)
-    monkeypatch.setattr(allocation, "update", recording_update)
+    monkeypatch.setattr(composition, "update_weights", recording_update)
     learner = MOAIMLearner(tiny(mu_learning_rate=1e-3))
     learner.start()
     learner.step()  # generation 2: the period's end

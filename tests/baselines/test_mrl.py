@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from baselines import allocation
+from moiim import composition
 from baselines.mrl import MRLConfig, MRLLearner
 from baselines.policy_gradient import AgentVecEnv, actor_vector
 from baselines.run import train
@@ -69,7 +70,7 @@ def test_agents_pick_islands_from_mu_and_every_class_plays_on_every_island(monke
     learner.w[1] = [0.5, 0.0, -0.5]
     learner.start()
     assert [n for _, n in calls] == [18, 15, 15]  # the preset's (6, 5, 5) agents, times three islands
-    np.testing.assert_array_equal(calls[1][0], allocation.softmax(np.array([0.5, 0.0, -0.5])))
+    np.testing.assert_array_equal(calls[1][0], composition.softmax(np.array([0.5, 0.0, -0.5])))
     assert learner.landed.tolist() == [[18, 1, 1], [15, 1, 1], [15, 1, 1]]  # one of each class where none landed
     for c in range(3):
         own = learner.layout.agent_starts[learner.classes == c]
@@ -108,7 +109,7 @@ def test_each_class_s_mu_follows_its_mean_return_on_each_island_and_every_policy
         for c in range(3):
             assert learner.island_fitness[c, i] == pytest.approx(total[classes == c].mean(), rel=1e-6)
     for c in range(3):
-        np.testing.assert_array_equal(learner.w[c], allocation.update(w[c], learner.island_fitness[c], 1e-2, 0.01))
+        np.testing.assert_array_equal(learner.w[c], composition.update_weights(w[c], learner.island_fitness[c], 1e-2, 0.01))
         for i in range(3):
             assert not torch.equal(actor_vector(learner.models[c][i].policy), before[c][i])  # PPO moved it
 

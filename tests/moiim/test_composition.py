@@ -55,8 +55,22 @@ def test_ascent_converges_to_the_maximiser_softmax_of_f_over_nu():
     np.testing.assert_allclose(softmax(w), np.full(3, 1 / 3), atol=1e-8)
 
 
+@pytest.mark.parametrize("n", [2, 3, 5])
+def test_the_update_serves_any_number_of_options(n):
+    """MO-AIM's mainlands and MRL's islands: the same exact gradient ascent over n options."""
+    rng = np.random.default_rng(n)
+    w, f, nu, h = rng.normal(size=n), rng.normal(scale=10, size=n), 0.3, 1e-6
+    numeric = np.array([(composition_objective(w + h * e, f, nu) - composition_objective(w - h * e, f, nu)) / (2 * h)
+                        for e in np.eye(n)])
+    np.testing.assert_allclose(composition_gradient(w, f, nu), numeric, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(update_weights(w, f, 0.01, nu), w + 0.01 * composition_gradient(w, f, nu), rtol=0)
+    with pytest.raises(ValueError, match="f="):
+        update_weights(w, np.zeros(n + 1))
+
+
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(w=np.zeros(2)), "w="),
+    (dict(w=np.zeros(0)), "w="),
+    (dict(w=np.zeros((3, 1))), "w="),
     (dict(f=np.array([1.0, np.nan, 0.0])), "f="),
     (dict(alpha=-1.0), "alpha"),
     (dict(nu=float("inf")), "nu"),
