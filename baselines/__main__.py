@@ -21,7 +21,7 @@ import torch
 
 from baselines.learners import ALGORITHMS, LEARNERS, NOT_IMPLEMENTED, LearnerSpec, learner_spec, make_config
 from baselines.run import RunConfig, field_docs, read_config, read_final_mu, train
-from moiim.__main__ import _env_override, _frames
+from moiim.__main__ import parse_env_override, parse_frames
 from moiim.config import RUN_CONTROL_FIELDS
 
 
@@ -40,7 +40,7 @@ def _field_override(text: str) -> tuple[str, object]:
     name, sep, _ = text.partition("=")
     if not sep or not name:
         raise argparse.ArgumentTypeError(f"--set {text!r}: expected FIELD=VALUE, e.g. population_size=10")
-    return _env_override(text)
+    return parse_env_override(text)
 
 
 def _fields_help(config: type, skip: set[str]) -> list[str]:
@@ -116,12 +116,12 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--preset", default=None, help="the learner's preset (c3, c4) or any mining_env preset "
                                                     "(default: c3)")
     run.add_argument("--seed", type=int, default=None, help="seeds the layout and the run (default: 0)")
-    run.add_argument("--frames", type=_frames, default=None,
+    run.add_argument("--frames", type=parse_frames, default=None,
                      help="total environment steps (default: the preset's, 1.5e6); every learner but random-search "
                           "ends at the end of the generation that reaches them, so it may run up to one generation "
                           "past")
     run.add_argument("--device", default=None, help="torch device (default: cpu)")
-    run.add_argument("--env", type=_env_override, action="append", default=[], metavar="FIELD=VALUE",
+    run.add_argument("--env", type=parse_env_override, action="append", default=[], metavar="FIELD=VALUE",
                      help="override a field of the environment's config (repeatable), e.g. presence_only=true")
     run.add_argument("--set", type=_field_override, action="append", default=[], metavar="FIELD=VALUE",
                      help="override a field of the learner's config (repeatable), e.g. population_size=10")

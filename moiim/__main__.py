@@ -20,14 +20,14 @@ from moiim.diagnostics import operator_summary
 from moiim.train import load_config, train
 
 
-def _frames(text: str) -> int:
+def parse_frames(text: str) -> int:
     value = float(text)
     if not value.is_integer() or value < 1:
         raise argparse.ArgumentTypeError(f"--frames {text!r}: expected a positive whole number such as 1.5e6")
     return int(value)
 
 
-def _env_override(text: str) -> tuple[str, object]:
+def parse_env_override(text: str) -> tuple[str, object]:
     name, sep, value = text.partition("=")
     if not sep or not name:
         raise argparse.ArgumentTypeError(f"--env {text!r}: expected FIELD=VALUE, e.g. presence_only=true")
@@ -57,11 +57,11 @@ def main(argv: list[str] | None = None) -> int:
     run = commands.add_parser("train", help="train MOI-IM and write a run directory")
     run.add_argument("--preset", choices=sorted(PRESETS), default=None, help="default: paper-c3")
     run.add_argument("--seed", type=int, default=None, help="default: 0")
-    run.add_argument("--frames", type=_frames, default=None,
+    run.add_argument("--frames", type=parse_frames, default=None,
                      help="total environment steps (default: the preset's); a run ends at the end of the "
                           "generation that reaches them, so it may run up to one generation past")
     run.add_argument("--device", default=None, help="torch device (default: the preset's, cpu)")
-    run.add_argument("--env", type=_env_override, action="append", default=[], metavar="FIELD=VALUE",
+    run.add_argument("--env", type=parse_env_override, action="append", default=[], metavar="FIELD=VALUE",
                      help="override a field of the environment's config (repeatable), e.g. presence_only=true")
     run.add_argument("--out", type=Path, required=True, help="run directory")
     run.add_argument("--resume", action="store_true",

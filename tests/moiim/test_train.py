@@ -191,11 +191,11 @@ def test_cli_resume_refuses_flags_that_contradict_the_stored_config(tmp_path, ca
 
 
 def test_cli_env_overrides_are_parsed_validated_and_kept_on_resume(tmp_path, capsys):
-    from moiim.__main__ import _env_override, main
+    from moiim.__main__ import parse_env_override, main
 
-    assert _env_override("presence_only=true") == ("presence_only", True)
-    assert _env_override("work_threshold=0.5") == ("work_threshold", 0.5)
-    assert _env_override("render_mode=rgb_array") == ("render_mode", "rgb_array")
+    assert parse_env_override("presence_only=true") == ("presence_only", True)
+    assert parse_env_override("work_threshold=0.5") == ("work_threshold", 0.5)
+    assert parse_env_override("render_mode=rgb_array") == ("render_mode", "rgb_array")
     for bad, words in ((["--env", "no_such_field=1"], "no_such_field"), (["--env", "presence_only"], "FIELD=VALUE")):
         with pytest.raises(SystemExit) as stop:
             main(["train", "--out", str(tmp_path / "new"), *bad])
