@@ -80,7 +80,7 @@ def operator_summary(run_dirs: Sequence[str | os.PathLike]) -> pd.DataFrame:
         lineage = pd.read_csv(run_dir / "metrics.csv")["elite_slots_island_lineage"].mean()
         for name, period in islands.groupby("class", sort=False):
             ratio = period["es_action_change"] / period["mutation_action_change"]
-            rows.append({"run": run_dir.name, "class": name, "periods": len(period),
+            rows.append({"run": f"{run_dir.parent.name}/{run_dir.name}", "class": name, "periods": len(period),
                          "novel": float((period["novelty_es"] > period["novelty_parent"]).mean()),
                          "moves": float((ratio >= 1).mean()), "action_ratio": float(ratio.median()),
                          "utility_es": float(period["utility_es"].median()),

@@ -5,9 +5,10 @@
 Reads ``RUNS/PRESET/seedS/metrics.csv`` (as written by ``python -m moiim train --preset PRESET --seed S --out
 RUNS/PRESET/seedS``), and ``docs/ladder.csv`` (``python -m baselines.ladder``) for each rung's planner and random
 search. Writes one row per preset and seed (the best refined fraction within 0.5 and 1.5 M frames, the frames
-run) to ``--out``, and one figure per rung beside it (``moiim_ladder_<rung>.png``: mean and 95 % interval over
-seeds of each preset's curve). Prints, per preset, the mean and range over seeds beside the rung's planner and
-random search at the same budgets.
+run) to ``--out``, one figure per rung beside it (``moiim_ladder_<rung>.png``: mean and 95 % interval over
+seeds of each preset's curve), and ``moiim_operators.csv`` beside it: per preset and class, the medians over seeds
+of ``moiim.diagnostics.operator_summary`` (does each island operator do its job). Prints, per preset, the mean
+and range over seeds, then the rungs' reference rows from ``--ladder``.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from leaderboard.figures import plot_seeds, running_best
+from moiim.diagnostics import operator_summary
 from moiim.storage import write_csv_atomic
 
 BUDGETS = (500_000, 1_500_000)
@@ -50,6 +52,10 @@ def main() -> None:
     for rung, group in runs.groupby("rung"):
         dirs = {preset: [args.runs / preset / f"seed{s}" for s in g["seed"]] for preset, g in group.groupby("preset")}
         plot_seeds(dirs, args.out.with_name(f"{args.out.stem}_{rung}.png"))
+    operators = operator_summary([args.runs / p / f"seed{s}" for p, s in zip(runs["preset"], runs["seed"])])
+    operators.insert(0, "preset", operators.pop("run").str.split("/").str[0])
+    medians = operators.groupby(["preset", "class"], sort=False).median(numeric_only=True).round(3).reset_index()
+    write_csv_atomic(args.out.with_name("moiim_operators.csv"), medians)
     columns = [c for c in runs if c.startswith("best_refined")]
     summary = runs.groupby("preset")[columns].agg(["mean", "min", "max", "count"]).round(3)
     pd.set_option("display.width", 200)
