@@ -114,6 +114,10 @@ Every stage needs `coupling` agents of one class, so a team (the composition, or
 with a class of fewer agents can never refine an ore: it raises `ValueError` at construction, naming the
 class, its count and the coupling, unless `allow_unreachable=True`.
 
+Presets (`mining_env.config.PRESETS`, each registered as `mining_env/CooperativeMining<PRESET>-v0`): `c3` and `c4`
+(the paper's), and the ladder's easier rungs `c1` (coupling 1, agents (2, 2, 2), 4 + 4 ores) and `c2` (coupling 2,
+(4, 3, 3), 6 + 6 ores), which change only the coupling, the team and the ore counts.
+
 `layout`: an explicit `mining_env.config.Layout` (ore positions, types, values, radii; agent classes,
 starts, observation radii). It is the truth: the env's config becomes `layout.config_for(config)`
 (composition and ore counts from the layout). It cannot be combined with `randomize_layout=True`.
@@ -493,7 +497,8 @@ class CooperativeMiningEnv(ParallelEnv, EzPickle):
 
 def parallel_env(preset: str = "c3", layout: Layout | None = None, render_mode: str | None = None,
                  **config_overrides: Any) -> CooperativeMiningEnv:
-    """A :class:`CooperativeMiningEnv` of a preset (``"c3"`` or ``"c4"``) with some config fields overridden."""
+    """A :class:`CooperativeMiningEnv` of a preset (``"c1"`` to ``"c4"``, ``mining_env.config.PRESETS``) with
+    some config fields overridden."""
     fields = [f.name for f in dataclasses.fields(MiningConfig)]
     unknown = sorted(set(config_overrides) - set(fields))
     if unknown:
