@@ -189,8 +189,6 @@ class MOAIMLearner:
         self.last: dict[str, np.ndarray] = {}
         self.generation = 0
         self.frames = 0
-        self._held: set[int] = set()
-        self._tracked = 0
 
     # -- the run ----------------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -304,11 +302,7 @@ class MOAIMLearner:
         live = {int(i) for teams in self.teams + self.evaluated for i in teams.ids.reshape(-1)}
         for island in self.islands:
             live.update(island.ids.tolist())
-        self._held.update(range(self._tracked, len(self.registry)))
-        self._tracked = len(self.registry)
-        dead = self._held - live
-        self.registry.release(sorted(dead))
-        self._held -= dead
+        self.registry.release_all_except(live)
 
     # -- reporting --------------------------------------------------------------------------------------------
     def metrics_row(self) -> dict[str, Any]:
@@ -339,7 +333,7 @@ class MOAIMLearner:
             return [{"ids": torch.from_numpy(t.ids.copy()), "classes": torch.from_numpy(t.classes.copy())}
                     for t in items]
 
-        return {"registry": self.registry.state_dict(), "held": torch.tensor(sorted(self._held), dtype=torch.int64),
+        return {"registry": self.registry.state_dict(),
                 "rng": self.rng.bit_generator.state, "w": torch.from_numpy(self.w.copy()),
                 "period_utility": torch.from_numpy(self.period_utility.copy()),
                 "teams": teams(self.teams), "evaluated": teams(self.evaluated),
@@ -349,7 +343,6 @@ class MOAIMLearner:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.registry = PolicyRegistry.from_state_dict(state["registry"])
-        self._held, self._tracked = set(state["held"].tolist()), len(self.registry)
         self.rng.bit_generator.state = state["rng"]
         self.w, self.period_utility = state["w"].numpy().copy(), state["period_utility"].numpy().copy()
         self.teams = [Teams(t["ids"].numpy(), t["classes"].numpy()) for t in state["teams"]]

@@ -72,6 +72,7 @@ class PolicyRegistry:
         self._n_teams: list[int] = []
         self._phi_sum: list[tuple[float, float]] = []
         self._island_lineage: list[bool] = []  # derived from origins and parents, extended on demand
+        self._held: set[int] = set()  # ids that still have their weights (derived from _row)
 
     def __len__(self) -> int:
         """Number of policies ever registered (released ones included)."""
@@ -121,6 +122,7 @@ class PolicyRegistry:
             self._parents.append(parent_lists[i])
             self._n_teams.append(0)
             self._phi_sum.append((0.0, 0.0))
+        self._held.update(range(first, first + n))
         return np.arange(first, first + n, dtype=np.int64)
 
     def _take_row(self) -> int:
@@ -141,6 +143,11 @@ class PolicyRegistry:
                 raise ValueError(f"policy {i} was already released")
             self._row[i] = _NO_ROW
             self._free_rows.append(row)
+            self._held.discard(int(i))
+
+    def release_all_except(self, live: set[int]) -> None:
+        """Free the weights of every policy that still has them and is not in ``live`` (in id order)."""
+        self.release(sorted(self._held - live))
 
     def record_evaluations(self, teams: Teams, phi: np.ndarray) -> None:
         """Count one evaluated team, and add its ``Phi`` ``(M, 2)``, for every distinct policy in it."""
@@ -256,6 +263,7 @@ class PolicyRegistry:
         registry._n_rows = storage.shape[0]
         registry._free_rows = state["free_rows"].tolist()
         registry._row = state["row"].tolist()
+        registry._held = {i for i, row in enumerate(registry._row) if row != _NO_ROW}
         registry._class = state["class"].tolist()
         registry._origin = state["origin"].tolist()
         registry._generation = state["generation"].tolist()

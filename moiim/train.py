@@ -79,8 +79,6 @@ class MOIIM:
         self.teams: Teams | None = None
         self.evaluated_teams: Teams | None = None
         self.last: Evaluation | None = None
-        self._held: set[int] = set()  # ids whose weights the registry still stores
-        self._tracked = 0  # ids below this are accounted for in _held
 
     # -- alg. 2, lines 1-7 ---------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -182,11 +180,7 @@ class MOIIM:
             live.update(self.evaluated_teams.ids.reshape(-1).tolist())
         for island in self.islands:
             live.update(island.elite.ids.tolist())
-        self._held.update(range(self._tracked, len(self.registry)))
-        self._tracked = len(self.registry)
-        dead = self._held - live
-        self.registry.release(sorted(dead))
-        self._held -= dead
+        self.registry.release_all_except(live)
 
     # -- reporting -----------------------------------------------------------------------------------------------
     def metrics_row(self) -> dict[str, Any]:
@@ -236,7 +230,7 @@ class MOIIM:
             "wall_seconds": self.wall_seconds, "w": torch.from_numpy(self.w.copy()),
             "period_credits": torch.from_numpy(self.period_credits.copy()),
             "rng": self.rng.bit_generator.state, "generator": self.generator.get_state(),
-            "registry": self.registry.state_dict(), "held": torch.tensor(sorted(self._held), dtype=torch.int64),
+            "registry": self.registry.state_dict(),
             "islands": [island.state_dict() for island in self.islands],
             "teams": {"ids": torch.from_numpy(self.teams.ids.copy()),
                       "classes": torch.from_numpy(self.teams.classes.copy())},
@@ -254,8 +248,6 @@ class MOIIM:
         run.rng.bit_generator.state = state["rng"]
         run.generator.set_state(state["generator"])
         run.registry = PolicyRegistry.from_state_dict(state["registry"])
-        run._held = set(state["held"].tolist())
-        run._tracked = len(run.registry)
         for island, island_state in zip(run.islands, state["islands"]):
             island.load_state_dict(island_state)
         run.teams = Teams(state["teams"]["ids"].numpy(), state["teams"]["classes"].numpy())

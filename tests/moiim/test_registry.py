@@ -146,3 +146,15 @@ def test_island_lineage_follows_every_parent_and_is_rebuilt_after_a_checkpoint(t
     save_checkpoint(tmp_path / "r.pt", reg.state_dict())
     restored = PolicyRegistry.from_state_dict(load_checkpoint(tmp_path / "r.pt"))
     assert restored.island_lineage(np.arange(9)).tolist() == expected
+
+
+def test_release_all_except_frees_every_other_policy_with_weights_also_after_a_checkpoint(tmp_path):
+    reg, v = _small_tree()
+    reg.release([1])
+    reg.release_all_except({0, 4})
+    assert reg.has_weights(np.arange(6)).tolist() == [True, False, False, False, True, False]
+    save_checkpoint(tmp_path / "r.pt", reg.state_dict())
+    restored = PolicyRegistry.from_state_dict(load_checkpoint(tmp_path / "r.pt"))
+    new = restored.add(_vectors(1, seed=3), 0, "init", 5)
+    restored.release_all_except({int(new[0])})
+    assert restored.has_weights(np.arange(7)).tolist() == [False] * 6 + [True]
