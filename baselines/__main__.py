@@ -19,7 +19,7 @@ from pathlib import Path
 
 import torch
 
-from baselines.learners import ALGORITHMS, LEARNERS, NOT_IMPLEMENTED, LearnerSpec, learner_spec, make_config
+from baselines.learners import ALGORITHMS, LEARNERS, LearnerSpec, learner_spec, make_config
 from baselines.run import RunConfig, field_docs, read_config, read_final_mu, train
 from moiim.__main__ import parse_env_override, parse_frames
 from moiim.config import RUN_CONTROL_FIELDS
@@ -59,9 +59,6 @@ def _epilog() -> str:
     lines = [*textwrap.wrap("learners (ALGO), their presets (--preset; any mining_env preset also plays, with the "
                             "learner's defaults) and their config fields (--set FIELD=VALUE):", 110), ""]
     for name in ALGORITHMS:
-        if name in NOT_IMPLEMENTED:
-            lines += [f"  {name}: {NOT_IMPLEMENTED[name]}, not implemented yet", ""]
-            continue
         spec = LEARNERS[name]
         end = "ends at the end of the generation that reaches --frames" if spec.whole_generations else \
             "ends exactly at --frames, rounded down to whole episodes"
@@ -144,9 +141,6 @@ def main(argv: list[str] | None = None) -> int:
                      help="torch threads (default 1: runs scale by running seeds side by side)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
-    if args.algorithm in NOT_IMPLEMENTED:
-        run.error(f"{args.algorithm}: {NOT_IMPLEMENTED[args.algorithm]} is not implemented yet; implemented: "
-                  f"{', '.join(LEARNERS)}")
     if args.threads < 1:
         run.error(f"--threads {args.threads}: expected an integer >= 1")
     torch.set_num_threads(args.threads)

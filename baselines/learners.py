@@ -2,7 +2,6 @@
 
 A learner slots in with one :class:`LearnerSpec` in :data:`LEARNERS`: a class that implements
 ``baselines.run.Learner`` and a config that extends ``baselines.run.RunConfig``, with presets ``c3`` and ``c4``.
-A name of SPEC 4.0 without one stays in :data:`NOT_IMPLEMENTED`, so that the command line lists it and says so.
 """
 
 from __future__ import annotations
@@ -52,15 +51,11 @@ LEARNERS: dict[str, LearnerSpec] = {
                                  "fresh random teams, the best so far: the floor (SPEC 4.4)",
                                  whole_generations=False),
 }
-NOT_IMPLEMENTED: dict[str, str] = {}
 ALGORITHMS = ("nsga2", "spea2", "moaim", "mrl", "random-search")
 """Every ``ALGO`` of SPEC 4.0, in its order."""
 
 
 def learner_spec(algorithm: str) -> LearnerSpec:
-    if algorithm in NOT_IMPLEMENTED:
-        raise NotImplementedError(f"{algorithm}: {NOT_IMPLEMENTED[algorithm]} is not implemented yet; implemented: "
-                                  f"{', '.join(LEARNERS)}")
     if algorithm not in LEARNERS:
         raise ValueError(f"algorithm={algorithm!r} is unknown; expected one of {', '.join(ALGORITHMS)}")
     return LEARNERS[algorithm]
