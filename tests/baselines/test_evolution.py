@@ -62,16 +62,9 @@ def test_two_spea2_runs_in_one_process_do_not_share_state(tmp_path):
 
 
 @pytest.mark.parametrize("name", LEARNERS)
-def test_frames_count_every_episode_played(tmp_path, monkeypatch, name):
+def test_frames_count_every_episode_played(tmp_path, episodes_played, name):
     learner, config_cls = LEARNERS[name]
-    played = []
-    evaluate = TeamEvaluator.evaluate
-
-    def counting(self, classes, vectors, record=False):
-        played.append(len(classes) * self.config.max_steps)
-        return evaluate(self, classes, vectors, record)
-
-    monkeypatch.setattr(TeamEvaluator, "evaluate", counting)
+    played = episodes_played
     metrics = train(learner, tiny(config_cls, total_frames=5 * 4 * T + 1), tmp_path, progress=False)
     assert metrics["frames"].tolist() == np.cumsum(played).tolist()
     assert played == [4 * T] * 6  # the initial population, then 4 offspring a generation; the last passes the budget

@@ -11,7 +11,6 @@ from moiim import composition
 from baselines.moaim import MOAIMConfig, MOAIMLearner
 from baselines.policy_gradient import actor_vector
 from baselines.run import train
-from mining_env.engine import BatchedMiningEngine
 from moiim.evaluation import TeamEvaluator
 from moiim.storage import load_checkpoint
 
@@ -44,15 +43,8 @@ def test_same_seed_same_run_bit_for_bit_and_another_seed_differs(tmp_path):
     assert not comparable(c).equals(comparable(a))
 
 
-def test_frames_are_every_engine_step_of_mainlands_ppo_rollouts_and_descriptions(monkeypatch):
-    counted = {"frames": 0}
-    step = BatchedMiningEngine.step
-
-    def counting(self, actions):
-        counted["frames"] += self.batch_size
-        return step(self, actions)
-
-    monkeypatch.setattr(BatchedMiningEngine, "step", counting)
+def test_frames_are_every_engine_step_of_mainlands_ppo_rollouts_and_descriptions(engine_steps):
+    counted = engine_steps
     config = tiny()
     learner = MOAIMLearner(config)
     learner.start()

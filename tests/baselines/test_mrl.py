@@ -12,7 +12,6 @@ from baselines.mrl import MRLConfig, MRLLearner
 from baselines.policy_gradient import AgentVecEnv, actor_vector
 from baselines.run import train
 from mining_env.config import fitness_bounds
-from mining_env.engine import BatchedMiningEngine
 from moiim.evaluation import TeamEvaluator
 from moiim.storage import load_checkpoint
 
@@ -42,15 +41,8 @@ def test_same_seed_same_run_bit_for_bit_and_another_seed_differs(tmp_path):
     assert not comparable(c).equals(comparable(a))
 
 
-def test_frames_are_every_engine_step_of_the_islands_and_the_report(monkeypatch):
-    counted = {"frames": 0}
-    step = BatchedMiningEngine.step
-
-    def counting(self, actions):
-        counted["frames"] += self.batch_size
-        return step(self, actions)
-
-    monkeypatch.setattr(BatchedMiningEngine, "step", counting)
+def test_frames_are_every_engine_step_of_the_islands_and_the_report(engine_steps):
+    counted = engine_steps
     learner = MRLLearner(tiny(rollout_episodes=3))
     learner.start()
     assert learner.frames == counted["frames"] == 3 * 3 * T + 3 * T  # 3 islands x 3 episodes, 3 island teams

@@ -33,15 +33,8 @@ def test_the_run_is_random_search_one_batch_a_row(tmp_path, shared):
     assert np.array_equal(front[["phi0_norm", "phi1_norm", "phi0", "phi1"]].to_numpy(), reference.front.to_numpy())
 
 
-def test_frames_are_the_budget_in_whole_episodes_exactly(tmp_path, monkeypatch):
-    played = []
-    evaluate = TeamEvaluator.evaluate
-
-    def counting(self, classes, vectors, record=False):
-        played.append(len(classes) * self.config.max_steps)
-        return evaluate(self, classes, vectors, record)
-
-    monkeypatch.setattr(TeamEvaluator, "evaluate", counting)
+def test_frames_are_the_budget_in_whole_episodes_exactly(tmp_path, episodes_played):
+    played = episodes_played
     metrics = train(RandomSearchLearner, tiny(), tmp_path, progress=False)  # 2,140 frames: 42 whole episodes
     assert played == [8 * T] * 5 + [2 * T]
     assert metrics["frames"].tolist() == np.cumsum(played).tolist() and metrics["frames"].iloc[-1] == 2100
