@@ -19,8 +19,8 @@ from pathlib import Path
 
 import torch
 
-from baselines.learners import ALGORITHMS, LEARNERS, LearnerSpec, learner_spec, make_config
-from baselines.run import RunConfig, field_docs, read_config, read_final_mu, train
+from baselines.learners import ALGORITHMS, LEARNERS, LearnerSpec, learner_spec, make_config, train_learner
+from baselines.run import RunConfig, field_docs, read_config, read_final_mu
 from moiim.__main__ import parse_env_override, parse_frames
 from moiim.config import RUN_CONTROL_FIELDS
 
@@ -175,9 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         config = _config(run, args, spec, _preset(run, args), run_control)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    metrics = train(spec.learner, config, args.out, resume=args.resume, progress=not args.quiet)
-    if spec.finish is not None:
-        spec.finish(args.out)
+    metrics = train_learner(args.algorithm, config, args.out, resume=args.resume, progress=not args.quiet)
     last = metrics.iloc[-1]
     ends = "a run ends at a whole generation" if spec.whole_generations else "whole episodes"
     print(f"{args.out}: {args.algorithm}, {int(last['generation'])} generations, {int(last['frames'])} frames (asked "

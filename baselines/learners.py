@@ -10,10 +10,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+import pandas as pd
+
 from baselines.evolution import NSGA2_PRESETS, SPEA2_PRESETS, NSGA2Config, NSGA2Learner, SPEA2Config, SPEA2Learner
 from baselines.moaim import MOAIM_PRESETS, MOAIMConfig, MOAIMLearner, write_lineage
 from baselines.mrl import MRL_PRESETS, MRLConfig, MRLLearner
-from baselines.run import RunConfig
+from baselines.run import RunConfig, train
 from baselines.search import RANDOM_SEARCH_PRESETS, RandomSearchLearner, RandomSearchRunConfig
 
 
@@ -59,6 +61,17 @@ def learner_spec(algorithm: str) -> LearnerSpec:
     if algorithm not in LEARNERS:
         raise ValueError(f"algorithm={algorithm!r} is unknown; expected one of {', '.join(ALGORITHMS)}")
     return LEARNERS[algorithm]
+
+
+def train_learner(algorithm: str, config: RunConfig, out: str | Path, resume: bool = False,
+                  progress: bool = True) -> pd.DataFrame:
+    """``baselines.run.train`` of ``algorithm``'s learner into ``out``, then the learner's own files
+    (:attr:`LearnerSpec.finish`): what ``python -m baselines train`` and ``python -m leaderboard sweep`` run."""
+    spec = learner_spec(algorithm)
+    metrics = train(spec.learner, config, out, resume=resume, progress=progress)
+    if spec.finish is not None:
+        spec.finish(Path(out))
+    return metrics
 
 
 def make_config(algorithm: str, preset: str = "c3", **overrides: Any) -> RunConfig:

@@ -25,7 +25,7 @@ from typing import Sequence
 import torch
 
 from mining_env.config import N_CLASSES, Layout, MiningConfig
-from mining_env.engine import BatchedMiningEngine, rollout
+from mining_env.engine import BatchedMiningEngine, Rollout, rollout
 
 QUADRANT_DIRECTIONS = torch.tensor([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
 """The move of full speed toward the middle of each sensor quadrant (0: +x +y, 1: -x +y, 2: -x -y, 3: +x -y)."""
@@ -71,9 +71,13 @@ def _densest(density: torch.Tensor, settle: float) -> tuple[torch.Tensor, torch.
     return peak > 0, QUADRANT_DIRECTIONS.to(density.device, density.dtype)[quadrant] * speed[..., None]
 
 
-def reactive_score(config: MiningConfig, layout: Layout, **policy_options) -> float:
-    """The refined fraction of one episode of the policy on ``layout`` (deterministic; float64 engine)."""
+def reactive_rollout(config: MiningConfig, layout: Layout, **policy_options) -> Rollout:
+    """One episode of the policy on ``layout`` (deterministic; float64 engine)."""
     engine = BatchedMiningEngine(layout.config_for(config), layout, dtype=torch.float64)
-    result = rollout(engine, GreedyReactivePolicy(engine.agent_classes, **policy_options))
-    return float(result.refined_fraction[0])
+    return rollout(engine, GreedyReactivePolicy(engine.agent_classes, **policy_options))
+
+
+def reactive_score(config: MiningConfig, layout: Layout, **policy_options) -> float:
+    """The refined fraction of one episode of the policy on ``layout``."""
+    return float(reactive_rollout(config, layout, **policy_options).refined_fraction[0])
 

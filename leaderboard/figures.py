@@ -16,6 +16,7 @@ import matplotlib
 matplotlib.use("Agg")  # figures are files; no display is needed or wanted
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import moocore  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from leaderboard.metrics import bootstrap_ci  # noqa: E402
@@ -117,3 +118,149 @@ def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small")
     return _save(fig, Path(out))
+
+
+# -- the paper's figures, from the stored results (``leaderboard.score``) ---------------------------------------
+PAPER_FIGURES = {
+    "fig3_c3_refined.png": "Fig. 3 (left): c3, ores refined by the best team against frames, mean and 95 % band",
+    "fig3_c3_fronts.png": "Fig. 3 (right): c3, median Pareto fronts over seeds; every seed's points faded",
+    "fig4_c4_refined.png": "Fig. 4: c4, MOI-IM's four sampling strategies and the baselines",
+    "fig5_composition.png": "Fig. 5: final team composition mu by sampling strategy, mean over seeds",
+    "fig6_lineage.png": "Fig. 6: one island's NS-ES lineage (node size: descendants; colour: scalarised fitness)",
+}
+"""File name -> caption of every figure :func:`paper_figures` may write."""
+
+
+def _label(learner: str, seeds: int) -> str:
+    return f"{learner} ({seeds} seed{'s' if seeds != 1 else ''})"
+
+
+def plot_curves(curves: pd.DataFrame, references: pd.DataFrame, title: str, path: Path) -> Path:
+    """Mean and 95 % bootstrap band over seeds of each learner's running-best refined fraction, on the frames
+    every seed reached; reference rows (``runs.csv``'s planner and greedy-reactive) as horizontal lines."""
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for i, (learner, group) in enumerate(curves.groupby("learner", sort=True)):
+        table = group.pivot_table(index="frames", columns="seed", values="best_refined").dropna()
+        mean, low, high = bootstrap_ci(table.to_numpy().T)
+        ax.plot(table.index, 100 * mean, color=f"C{i}", label=_label(learner, table.shape[1]))
+        ax.fill_between(table.index, 100 * low, 100 * high, color=f"C{i}", alpha=0.2)
+    for style, (learner, group) in zip(("--", ":"), references.groupby("learner", sort=True)):
+        ax.axhline(100 * group["best_refined_end"].mean(), color="k", linestyle=style,
+                   label=f"{learner}, mean of {len(group)} layouts")
+    ax.set_xlabel("frames (environment steps)")
+    ax.set_ylabel("ores refined by the best team (%)")
+    ax.set_ylim(0, 102)
+    ax.set_title(title, fontsize="medium")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="x-small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return _save(fig, path)
+
+
+def median_front(fronts: pd.DataFrame) -> np.ndarray:
+    """The 50 % empirical attainment surface (moocore's EAF) of the seeds' fronts of normalised ``Phi``: the
+    points attained by at least half of the seeds, sorted by the first objective."""
+    points = fronts[["phi0_norm", "phi1_norm"]].to_numpy(dtype=np.float64)
+    sets = pd.factorize(fronts["seed"])[0] + 1
+    surface = -moocore.eaf(-points, sets, percentiles=[50])[:, :2]  # moocore minimises
+    return surface[np.argsort(surface[:, 0], kind="stable")]
+
+
+def plot_fronts(fronts: pd.DataFrame, title: str, path: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for i, (learner, group) in enumerate(fronts.groupby("learner", sort=True)):
+        ax.scatter(group["phi0_norm"], group["phi1_norm"], s=10, color=f"C{i}", alpha=0.2, linewidths=0)
+        surface = median_front(group)
+        ax.step(surface[:, 0], surface[:, 1], where="post", color=f"C{i}",
+                label=_label(learner, group["seed"].nunique()))
+        ax.scatter(surface[:, 0], surface[:, 1], s=16, color=f"C{i}")
+    ax.set_xlabel(r"iron objective $\phi_0$ (normalised)")
+    ax.set_ylabel(r"calcite objective $\phi_1$ (normalised)")
+    ax.set_xlim(-0.02, 1.02)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(title, fontsize="medium")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="x-small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return _save(fig, path)
+
+
+def plot_composition(curves: pd.DataFrame, path: Path) -> Path:
+    """Stacked bars of the final ``mu`` (rover, excavator, refiner) per preset and learner, mean over seeds."""
+    columns = ["mu_rover", "mu_excavator", "mu_refiner"]
+    final = curves.dropna(subset=columns).sort_values("frames").groupby(["preset", "learner", "seed"]).last()
+    mean = final.groupby(["preset", "learner"])[columns].mean()
+    seeds = final.groupby(["preset", "learner"]).size()
+    fig, ax = plt.subplots(figsize=(1.2 * len(mean) + 2.5, 4))
+    bottom = np.zeros(len(mean))
+    for column, colour in zip(columns, ("C0", "C1", "C2")):
+        ax.bar(range(len(mean)), mean[column], bottom=bottom, color=colour, label=column.removeprefix("mu_"))
+        bottom += mean[column].to_numpy()
+    ax.set_xticks(range(len(mean)), [f"{p}\n{l}\n({seeds[(p, l)]} seeds)" for p, l in mean.index],
+                  fontsize="x-small")
+    ax.set_ylabel(r"final team composition $\mu$")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return _save(fig, path)
+
+
+def plot_lineage(lineage: pd.DataFrame, path: Path) -> Path:
+    """The tree of one island's ES products (``leaderboard.score.lineage_rows``): generation on the x axis,
+    each root's subtree in its own band of rows, node area ~ descendants, colour = scalarised fitness."""
+    children: dict[int, list[int]] = {}
+    for node, parent in zip(lineage["id"], lineage["parent"]):
+        children.setdefault(int(parent), []).append(int(node))
+    rows: dict[int, float] = {}
+
+    def place(node: int) -> float:  # leaves take the next row; a parent sits at its children's mean
+        kids = children.get(node, [])
+        rows[node] = float(np.mean([place(k) for k in kids])) if kids else float(len(rows))
+        return rows[node]
+
+    for root in children.get(-1, []):
+        place(root)
+    table = lineage.set_index("id")
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for node, parent in zip(lineage["id"], lineage["parent"]):
+        if parent >= 0:
+            ax.plot([table.at[parent, "generation"], table.at[node, "generation"]], [rows[parent], rows[node]],
+                    color="0.7", linewidth=0.6, zorder=1)
+    fitness = table.loc[list(rows), "fitness"].to_numpy(dtype=np.float64)
+    points = ax.scatter(table.loc[list(rows), "generation"], list(rows.values()),
+                        s=8 + 4 * table.loc[list(rows), "descendants"].to_numpy(), c=np.nan_to_num(fitness),
+                        cmap="viridis", vmin=0, vmax=max(1e-9, np.nanmax(fitness) if np.isfinite(fitness).any()
+                                                         else 1e-9), zorder=2)
+    fig.colorbar(points, ax=ax, label="mean scalarised fitness of its teams")
+    key = lineage.iloc[0]
+    ax.set_title(f"{key['preset']} {key['learner']} seed {key['seed']}: island {key['island']}'s NS-ES lineage "
+                 f"({(lineage['origin'] == 'es').sum()} products)", fontsize="medium")
+    ax.set_xlabel("generation")
+    ax.set_yticks([])
+    return _save(fig, path)
+
+
+def paper_figures(results_dir: str | os.PathLike) -> list[Path]:
+    """Figures 3 to 6 from the stored results (``runs.csv``, ``curves.csv``, ``fronts.csv``, ``lineage.csv`` of
+    ``results_dir``) into ``results_dir/figures``; a figure whose data is not stored yet is skipped."""
+    results_dir = Path(results_dir)
+    out = results_dir / "figures"
+    runs = pd.read_csv(results_dir / "runs.csv")
+    curves = pd.read_csv(results_dir / "curves.csv")
+    fronts = pd.read_csv(results_dir / "fronts.csv")
+    lineage_path = results_dir / "lineage.csv"
+    lineage = pd.read_csv(lineage_path) if lineage_path.exists() else pd.DataFrame(columns=["learner"])
+    references = runs[runs["source"] == "reference"]
+    written = []
+    for preset, figure in (("c3", "fig3_c3"), ("c4", "fig4_c4")):
+        if (curves["preset"] == preset).any():
+            written.append(plot_curves(curves[curves["preset"] == preset], references[references["preset"] ==
+                                       preset], f"{preset}: best team's refined fraction", out /
+                                       f"{figure}_refined.png"))
+    if (fronts["preset"] == "c3").any():
+        written.append(plot_fronts(fronts[fronts["preset"] == "c3"], "c3: final fronts", out / "fig3_c3_fronts.png"))
+    moiim = curves[curves["learner"].str.startswith("moiim")]
+    if "mu_rover" in curves and len(moiim.dropna(subset=["mu_rover"])):
+        written.append(plot_composition(moiim, out / "fig5_composition.png"))
+    if len(lineage):
+        first = lineage.iloc[0]
+        one = lineage[(lineage[["preset", "learner", "seed"]] == first[["preset", "learner", "seed"]]).all(axis=1)]
+        written.append(plot_lineage(one, out / "fig6_lineage.png"))
+    return written

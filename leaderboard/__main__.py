@@ -1,0 +1,115 @@
+"""Command line of the harness (SPEC 6): ``python -m leaderboard {sweep,score,figures,build,submit}``.
+
+    python -m leaderboard sweep --presets c3 --seeds 0 1 2 3 4 --frames 1.5e6 --workers 2   # runs/sweep/...
+    python -m leaderboard sweep ... --ray auto                  # the same grid as Ray tasks on a cluster
+    python -m leaderboard score runs/sweep                      # leaderboard/results/*.csv
+    python -m leaderboard figures                               # leaderboard/results/figures/*.png
+    python -m leaderboard build                                 # LEADERBOARD.md and site/index.html
+    python -m leaderboard submit RUN_DIR... --learner NAME      # validate outside runs, add them to the results
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from moiim.__main__ import parse_frames
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from leaderboard.sweep import grid, sweep
+
+    specs = grid(args.learners, args.presets, args.seeds, args.frames, args.checkpoint_every)
+    results = sweep(specs, args.root, workers=args.workers, ray_address=args.ray, progress=not args.quiet)
+    ran = [r for r in results if r["status"] == "done"]
+    print(f"{args.root}: {len(results)} runs, {len(ran)} run now, {len(results) - len(ran)} already done")
+    return 0
+
+
+def _score(args: argparse.Namespace) -> int:
+    from leaderboard.score import score_runs, sweep_runs, write_results
+
+    runs = [run for root in args.roots for run in sweep_runs(root)]
+    if not runs:
+        print(f"no finished runs under {', '.join(map(str, args.roots))} (expected ROOT/<preset>/<learner>/seed<k>)")
+        return 1
+    stored = write_results(score_runs(runs), args.results)
+    print(f"{args.results}: scored {len(runs)} runs; {len(stored.runs)} rows stored")
+    return 0
+
+
+def _figures(args: argparse.Namespace) -> int:
+    from leaderboard.figures import paper_figures
+
+    for path in paper_figures(args.results):
+        print(path)
+    return 0
+
+
+def _submit(args: argparse.Namespace) -> int:
+    from leaderboard.score import score_runs, write_results
+    from leaderboard.validate import SubmissionError, validate_run
+
+    try:
+        validated = [validate_run(run_dir) for run_dir in args.run_dirs]
+    except SubmissionError as error:
+        print(f"submission refused: {error}", file=sys.stderr)
+        return 2
+    runs = [(run.path, args.learner or run.learner) for run in validated]
+    stored = write_results(score_runs(runs, source="submitted"), args.results)
+    print(f"{args.results}: added {len(runs)} runs; {len(stored.runs)} rows stored")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from leaderboard import build
+    from leaderboard.score import RESULTS_DIR
+    from leaderboard.sweep import LEARNERS
+
+    parser = argparse.ArgumentParser(prog="python -m leaderboard", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(dest="command", required=True)
+    results = dict(type=Path, default=RESULTS_DIR, help="the stored results (default: leaderboard/results)")
+
+    run = commands.add_parser("sweep", help="train a grid of learners x presets x seeds (skips finished runs)")
+    run.add_argument("--learners", nargs="+", default=list(LEARNERS), choices=LEARNERS, metavar="LEARNER",
+                     help=f"default: all of {', '.join(LEARNERS)}")
+    run.add_argument("--presets", nargs="+", default=["c3"])
+    run.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    run.add_argument("--frames", type=parse_frames, default=1_500_000, help="frames per run (default 1.5e6)")
+    run.add_argument("--checkpoint-every", type=int, metavar="GENERATIONS",
+                     help="generations between checkpoints (default: each learner preset's)")
+    run.add_argument("--root", type=Path, default=Path("runs/sweep"), help="ROOT/<preset>/<learner>/seed<k>")
+    run.add_argument("--workers", type=int, default=1, help="local processes, one run each (default 1)")
+    run.add_argument("--ray", metavar="ADDRESS", help="run as Ray tasks: 'auto', a cluster address, or 'local'")
+    run.add_argument("--quiet", action="store_true")
+    run.set_defaults(handler=_sweep)
+
+    score = commands.add_parser("score", help="score finished runs into the stored results")
+    score.add_argument("roots", nargs="*", type=Path, default=[Path("runs/sweep")], help="sweep roots")
+    score.add_argument("--results", **results)
+    score.set_defaults(handler=_score)
+
+    figures = commands.add_parser("figures", help="draw the paper's figures 3 to 6 from the stored results")
+    figures.add_argument("--results", **results)
+    figures.set_defaults(handler=_figures)
+
+    page = commands.add_parser("build", help="write LEADERBOARD.md and site/index.html from the stored results")
+    build.add_arguments(page)
+    page.set_defaults(handler=build.run)
+
+    submit = commands.add_parser("submit", help="validate outside run directories and add them to the results")
+    submit.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
+    submit.add_argument("--learner", help="the name on the leaderboard (default: the run's algorithm)")
+    submit.add_argument("--results", **results)
+    submit.set_defaults(handler=_submit)
+
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    return args.handler(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

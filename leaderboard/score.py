@@ -1,0 +1,265 @@
+"""Scores: run directories into the leaderboard's tables (SPEC 5 and 6).
+
+``runs.csv`` has one row per run (:data:`RUN_COLUMNS`):
+
+* ``best_refined_<B>``: the best team's refined fraction reached within ``B`` frames (0.5, 1.0, 1.5 M: the
+  running best of ``metrics.csv`` over its rows with ``frames <= B``; empty if the run stopped before ``B``), and
+  ``best_refined_end`` over the whole run;
+* ``hypervolume`` (reference point ``leaderboard.metrics.HV_REFERENCE``), ``expected_utility`` and
+  ``cardinality`` of the final front (``pareto_front.csv``, normalised ``Phi``);
+* ``action_variance_<class>``: expected action variance of the class's distinct policies in the final front's
+  teams (``pareto_teams.pt``, loaded weights-only) on the preset's stored benchmark states of the run's layout
+  (``leaderboard.states``); empty where the front holds fewer than two policies of the class; ``action_variance``
+  is their mean. [A: SPEC 5 compares "the policies of that class in the learner's final population"; the
+  front's teams are the part of the population every learner stores, in one format.]
+
+``summary.csv`` has, per preset, learner and metric (:data:`SUMMARY_METRICS`), the number of seeds with a value,
+their mean and its 95 % percentile-bootstrap interval (``leaderboard.metrics.bootstrap_ci``). Reference rows
+(``kind = reference``): the planner (the ceiling, ``baselines.planner``) and the greedy reactive policy
+(``baselines.reactive``), one episode each on every layout the runs played, scored as a front of one team.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+import pandas as pd
+import torch
+
+from leaderboard.metrics import bootstrap_ci, cardinality, expected_action_variance, expected_utility, hypervolume
+from leaderboard.states import STATES_DIR, load_states
+from mining_env import ENV_IDS
+from mining_env.config import CLASS_NAMES, fitness_bounds, layout_for_seed, make_config, normalise_fitness
+from moiim.policy import PolicyStack
+from moiim.storage import load_checkpoint, write_csv_atomic
+
+BUDGETS = {"0.5M": 500_000, "1.0M": 1_000_000, "1.5M": 1_500_000}
+"""The frame budgets at which the best refined fraction is read (SPEC 6)."""
+REFINED_COLUMNS = tuple(f"best_refined_{label}" for label in (*BUDGETS, "end"))
+ACTION_VARIANCE_COLUMNS = (*(f"action_variance_{name}" for name in CLASS_NAMES), "action_variance")
+RUN_COLUMNS = ("preset", "learner", "seed", "frames", "wall_seconds", *REFINED_COLUMNS, "hypervolume",
+               "expected_utility", "cardinality", *ACTION_VARIANCE_COLUMNS, "env_version", "source", "run")
+SUMMARY_METRICS = (*REFINED_COLUMNS, "frames", "hypervolume", "expected_utility", "cardinality", "action_variance")
+SUMMARY_COLUMNS = ("preset", "learner", "kind", "n_seeds", "metric", "mean", "low", "high")
+REFERENCES = ("planner", "greedy-reactive")
+RESULTS_DIR = Path(__file__).parent / "results"
+
+
+def env_version(preset: str) -> str:
+    return ENV_IDS[preset].rsplit("-", 1)[1]
+
+
+def best_refined_within(metrics: pd.DataFrame, budget: float) -> float:
+    """The best refined fraction of the rows with ``frames <= budget``; NaN if the run stopped before it."""
+    frames = metrics["frames"].to_numpy()
+    if frames[-1] < budget:
+        return math.nan
+    within = metrics["best_refined_fraction"].to_numpy()[frames <= budget]
+    return float(within.max()) if len(within) else 0.0
+
+
+def front_scores(points: np.ndarray) -> dict[str, float]:
+    """Hypervolume, expected utility and cardinality of normalised ``Phi`` points."""
+    return {"hypervolume": hypervolume(points), "expected_utility": expected_utility(points),
+            "cardinality": cardinality(points)}
+
+
+def action_variances(teams: dict, states: np.ndarray) -> dict[str, float]:
+    """:data:`ACTION_VARIANCE_COLUMNS` of the front's teams (``pareto_teams.pt``: ``classes (n, S)``,
+    ``vectors (n, S, D)``, and MOI-IM's registry ``ids (n, S)``, by which a policy in several teams counts once)."""
+    classes = teams["classes"].numpy().reshape(-1)
+    vectors = teams["vectors"].reshape(len(classes), -1).to(torch.float32)
+    keys = teams["ids"].numpy().reshape(-1) if "ids" in teams else None
+    obs = torch.from_numpy(np.asarray(states, dtype=np.float32))
+    row = {}
+    for c, name in enumerate(CLASS_NAMES):
+        members = np.flatnonzero(classes == c)
+        if keys is not None:
+            _, first = np.unique(keys[members], return_index=True)
+            policies = vectors[members[np.sort(first)]]
+        else:
+            policies = torch.unique(vectors[members], dim=0) if len(members) else vectors[members]
+        if len(policies) < 2:
+            row[f"action_variance_{name}"] = math.nan
+            continue
+        actions = PolicyStack.from_vectors(policies)(obs.expand(len(policies), *obs.shape).contiguous())
+        row[f"action_variance_{name}"] = expected_action_variance(actions.numpy())
+    values = [v for v in row.values() if math.isfinite(v)]
+    row["action_variance"] = float(np.mean(values)) if values else math.nan
+    return row
+
+
+def _config(run_dir: Path) -> dict:
+    return json.loads((run_dir / "config.json").read_text())
+
+
+def score_run(run_dir: str | Path, learner: str, source: str = "sweep", states_root: str | Path = STATES_DIR
+              ) -> dict:
+    """One row of ``runs.csv`` (:data:`RUN_COLUMNS`) for the finished run in ``run_dir``."""
+    run_dir = Path(run_dir)
+    config = _config(run_dir)
+    preset, seed = config["env_preset"], int(config["seed"])
+    metrics = pd.read_csv(run_dir / "metrics.csv")
+    front = pd.read_csv(run_dir / "pareto_front.csv")
+    row = {"preset": preset, "learner": learner, "seed": seed, "frames": int(metrics["frames"].iloc[-1]),
+           "wall_seconds": float(metrics["wall_seconds"].iloc[-1])}
+    for label, budget in BUDGETS.items():
+        row[f"best_refined_{label}"] = best_refined_within(metrics, budget)
+    row["best_refined_end"] = float(metrics["best_refined_fraction"].max())
+    row.update(front_scores(front[["phi0_norm", "phi1_norm"]].to_numpy()))
+    teams = load_checkpoint(run_dir / "pareto_teams.pt")
+    row.update(action_variances(teams, load_states(preset, seed, states_root)))
+    row.update(env_version=env_version(preset), source=source, run=str(run_dir))
+    return row
+
+
+def reference_row(reference: str, preset: str, seed: int) -> dict:
+    """One episode of the planner or the greedy reactive policy on the layout of ``(preset, seed)``."""
+    from baselines.planner import plan, replay
+    from baselines.reactive import reactive_rollout
+
+    config = make_config(preset, layout_seed=seed)
+    layout = layout_for_seed(config)
+    if reference == "planner":
+        result = replay(config, layout, plan(config, layout).actions)
+    elif reference == "greedy-reactive":
+        result = reactive_rollout(config, layout)
+    else:
+        raise ValueError(f"reference={reference!r} is unknown; expected one of {REFERENCES}")
+    phi = normalise_fitness(result.team_fitness.numpy(), fitness_bounds(layout, config))
+    refined = float(result.refined_fraction[0])
+    row = dict.fromkeys(RUN_COLUMNS, math.nan)
+    row.update(preset=preset, learner=reference, seed=seed, frames=0, best_refined_end=refined,
+               **front_scores(phi), env_version=env_version(preset), source="reference", run="")
+    return row
+
+
+def sweep_runs(root: str | Path) -> list[tuple[Path, str]]:
+    """``(run directory, learner)`` of every finished run under a sweep's ``ROOT/<preset>/<learner>/seed<k>``
+    (finished: its ``pareto_front.csv`` is written)."""
+    return [(front.parent, front.parent.parent.name)
+            for front in sorted(Path(root).glob("*/*/seed*/pareto_front.csv"))]
+
+
+CURVE_STEP = 25_000
+"""Frames between the points of ``curves.csv`` (60 points for a 1.5 M-frame run)."""
+KEY = ["preset", "learner", "seed"]
+
+
+def curve_rows(metrics: pd.DataFrame, key: dict) -> pd.DataFrame:
+    """``curves.csv`` rows of one run: the running best refined fraction (``leaderboard.figures.running_best``)
+    and, where the learner has one, ``mu``, every :data:`CURVE_STEP` frames up to the run's end."""
+    from leaderboard.figures import running_best
+
+    grid = np.arange(0, int(metrics["frames"].iloc[-1]) + 1, CURVE_STEP)
+    rows = pd.DataFrame({**key, "frames": grid, "best_refined": running_best(metrics, grid)})
+    mu_columns = [f"mu_{name}" for name in CLASS_NAMES]
+    if set(mu_columns) <= set(metrics.columns):
+        idx = np.clip(np.searchsorted(metrics["frames"].to_numpy(), grid, side="right") - 1, 0, None)
+        for column in mu_columns:
+            rows[column] = metrics[column].to_numpy()[idx]
+    return rows
+
+
+def lineage_rows(lineage: pd.DataFrame, island: int, key: dict, bounds: np.ndarray, weights: np.ndarray
+                 ) -> pd.DataFrame:
+    """Fig. 6's tree: the ES products of one island (class ``island``) and the archive members they grew from,
+    with ``descendants`` (ES products below each node) and ``fitness`` (the island's linear utility of the mean
+    normalised ``Phi`` of the teams a policy played in; empty if none)."""
+    es = lineage[(lineage["origin"] == "es") & (lineage["class"] == island)]
+    parent_of = {int(i): int(p.split(";")[0]) for i, p in zip(es["id"], es["parents"].fillna("").astype(str)) if p}
+    nodes = sorted(set(parent_of) | set(parent_of.values()))
+    descendants = dict.fromkeys(nodes, 0)
+    for child in sorted(parent_of, reverse=True):  # children after parents in id order: one backward pass
+        descendants[parent_of[child]] += 1 + descendants[child]
+    table = lineage.set_index("id").loc[nodes]
+    phi = normalise_fitness(table[["mean_phi_0", "mean_phi_1"]].to_numpy(), bounds)
+    return pd.DataFrame({**key, "island": island, "id": nodes, "parent": [parent_of.get(n, -1) for n in nodes],
+                         "origin": table["origin"].to_numpy(), "generation": table["generation"].to_numpy(),
+                         "descendants": [descendants[n] for n in nodes], "fitness": phi @ weights})
+
+
+@dataclasses.dataclass
+class Scores:
+    """The stored results: one table per file of ``leaderboard/results/``."""
+
+    runs: pd.DataFrame
+    curves: pd.DataFrame
+    fronts: pd.DataFrame
+    lineage: pd.DataFrame
+
+    FILES = ("runs", "curves", "fronts", "lineage")
+
+
+def score_runs(runs: Iterable[tuple[Path, str]], source: str = "sweep", references: bool = True,
+               states_root: str | Path = STATES_DIR, lineage_island: int = 1) -> Scores:
+    """The tables of ``(run directory, learner)`` pairs, with reference rows for every layout they played;
+    ``lineage`` holds island ``lineage_island``'s ES tree of every run that has ES products (MOI-IM)."""
+    rows, curves, fronts, lineages = [], [], [], []
+    for run_dir, learner in runs:
+        row = score_run(run_dir, learner, source, states_root)
+        rows.append(row)
+        key = {name: row[name] for name in KEY}
+        curves.append(curve_rows(pd.read_csv(Path(run_dir) / "metrics.csv"), key))
+        front = pd.read_csv(Path(run_dir) / "pareto_front.csv")[["phi0_norm", "phi1_norm"]]
+        fronts.append(pd.DataFrame({**key, **front}))
+        lineage_path = Path(run_dir) / "lineage.csv"
+        if lineage_path.exists():
+            lineage = pd.read_csv(lineage_path)
+            if (lineage["origin"] == "es").any():
+                config = make_config(row["preset"], layout_seed=row["seed"])
+                layout = layout_for_seed(config)
+                lineages.append(lineage_rows(lineage, lineage_island, key, fitness_bounds(layout, config),
+                                             np.asarray(config.utility_weights[lineage_island])))
+    layouts = sorted({(row["preset"], row["seed"]) for row in rows})
+    if references:
+        rows += [reference_row(reference, preset, seed) for reference in REFERENCES for preset, seed in layouts]
+
+    def table(parts: list[pd.DataFrame]) -> pd.DataFrame:
+        return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=KEY)
+
+    return Scores(pd.DataFrame(rows, columns=list(RUN_COLUMNS)), table(curves), table(fronts), table(lineages))
+
+
+def summarise(runs: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
+    """``summary.csv`` from ``runs.csv``: per preset, learner and metric, the seeds with a value, their mean and
+    95 % bootstrap interval."""
+    rows = []
+    for (preset, learner), group in runs.groupby(["preset", "learner"], sort=True):
+        kind = "reference" if learner in REFERENCES else "learner"
+        for metric in SUMMARY_METRICS:
+            values = group[metric].to_numpy(dtype=np.float64)
+            values = values[np.isfinite(values)]
+            mean, low, high = bootstrap_ci(values, seed=seed) if len(values) else (math.nan,) * 3
+            rows.append({"preset": preset, "learner": learner, "kind": kind, "n_seeds": len(values),
+                         "metric": metric, "mean": float(mean), "low": float(low), "high": float(high)})
+    return pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+
+
+def merge(stored: pd.DataFrame, new: pd.DataFrame) -> pd.DataFrame:
+    """``stored`` with ``new``'s runs added: a run of ``new`` replaces every stored row of the same preset,
+    learner and seed; sorted by them (stable, so a run's rows keep their order)."""
+    if stored.empty:
+        return new.reset_index(drop=True)
+    replaced = stored.set_index(KEY).index.isin(new.set_index(KEY).index)
+    both = pd.concat([stored[~replaced], new], ignore_index=True)
+    return both.sort_values(KEY, kind="stable").reset_index(drop=True)
+
+
+def write_results(scores: Scores, results_dir: str | Path = RESULTS_DIR) -> Scores:
+    """Merge ``scores`` into the CSVs of ``results_dir`` and rewrite ``summary.csv``; returns what is stored."""
+    results_dir = Path(results_dir)
+    merged = {}
+    for name in Scores.FILES:
+        path = results_dir / f"{name}.csv"
+        stored = pd.read_csv(path) if path.exists() else pd.DataFrame(columns=KEY)
+        merged[name] = merge(stored, getattr(scores, name))
+        write_csv_atomic(path, merged[name])
+    stored = Scores(**merged)
+    write_csv_atomic(results_dir / "summary.csv", summarise(stored.runs))
+    return stored
