@@ -2,7 +2,8 @@
 
 A learner (:class:`Learner`) knows how to play and learn; this module owns everything else a run is:
 
-    config.json        the learner's config, ``{"algorithm": ALGO, **config.to_dict()}``
+    config.json        the learner's config, ``{"algorithm": ALGO, "env_version": mining_env.ENV_VERSION,
+                       **config.to_dict()}``
     metrics.csv        one row per generation (or batch): :data:`METRIC_COLUMNS` first, as MOI-IM's
                        ``metrics.csv`` names them, then ``front_size`` and, where the learner has a team
                        composition distribution, ``mu_rover, mu_excavator, mu_refiner``
@@ -41,6 +42,7 @@ import torch
 from tqdm import tqdm
 
 from leaderboard.metrics import hypervolume, pareto_front
+from mining_env import ENV_VERSION
 from mining_env.config import CLASS_NAMES, N_CLASSES
 from moiim.config import RUN_CONTROL_FIELDS
 from moiim.storage import load_checkpoint, save_checkpoint, write_csv_atomic, write_json_atomic
@@ -271,16 +273,19 @@ def finished(learner: Learner) -> bool:
 
 
 def config_json(learner_cls, config: RunConfig) -> dict[str, Any]:
-    return {"algorithm": learner_cls.ALGORITHM, **config.to_dict()}
+    """What ``config.json`` holds: the learner, the environment version it played, and the config's fields."""
+    return {"algorithm": learner_cls.ALGORITHM, "env_version": ENV_VERSION, **config.to_dict()}
 
 
 def read_config(out: str | Path) -> tuple[str, dict[str, Any]]:
-    """``(algorithm, config fields)`` of the run in ``out`` (its ``config.json``)."""
+    """``(algorithm, config fields)`` of the run in ``out`` (its ``config.json``); the ``env_version`` is dropped
+    (a run written before it was recorded has none), ``leaderboard.validate`` is what checks it."""
     values = json.loads((Path(out) / "config.json").read_text())
     if "algorithm" not in values:
         raise ValueError(f"{out}/config.json has no 'algorithm': it is not a baseline run (a MOI-IM run resumes "
                          "with python -m moiim train --resume)")
     algorithm = values.pop("algorithm")
+    values.pop("env_version", None)
     return algorithm, values
 
 

@@ -15,9 +15,13 @@ from mining_env.config import PRESETS, Layout, MiningConfig, make_config, sample
 from mining_env.cooperative_mining import CooperativeMiningEnv, parallel_env
 from mining_env.team_env import CooperativeMiningTeamEnv, LinearReward
 
-ENV_IDS = {preset: f"mining_env/CooperativeMining{preset.upper()}-v0" for preset in PRESETS}
+ENV_VERSION = "v0"
+"""The environment's version: the suffix of every registered id, and the ``"env_version"`` of every run's
+``config.json``. Bumped whenever a change to the rules changes what a team scores, so that runs played under other
+rules are told apart (``leaderboard.validate`` refuses them)."""
+ENV_IDS = {preset: f"mining_env/CooperativeMining{preset.upper()}-{ENV_VERSION}" for preset in PRESETS}
 """Registered id per preset, the same in Gymnasium's and PettingZoo's registries."""
-DEFAULT_ENV_ID = "mining_env/CooperativeMining-v0"
+DEFAULT_ENV_ID = f"mining_env/CooperativeMining-{ENV_VERSION}"
 """SPEC's name for the default preset, ``c3``: registered as well, as an alias of ``ENV_IDS["c3"]``."""
 TEAM_ENTRY_POINT = "mining_env.team_env:CooperativeMiningTeamEnv"
 VECTOR_ENTRY_POINT = "mining_env.vector_env:MiningVectorEnv"
@@ -40,4 +44,5 @@ def register_envs() -> None:
 register_envs()
 
 __all__ = ["CooperativeMiningEnv", "CooperativeMiningTeamEnv", "LinearReward", "parallel_env", "register_envs",
-           "ENV_IDS", "DEFAULT_ENV_ID", "MiningConfig", "Layout", "PRESETS", "make_config", "sample_layout"]
+           "ENV_VERSION", "ENV_IDS", "DEFAULT_ENV_ID", "MiningConfig", "Layout", "PRESETS", "make_config",
+           "sample_layout"]

@@ -14,9 +14,10 @@ counted as a frame. Randomness: one ``numpy.random.Generator`` for the bookkeepi
 and one ``torch.Generator`` for ES noise and minibatches, both seeded by ``TrainConfig.seed`` and checkpointed,
 so that a resumed run continues exactly as if it had never stopped.
 
-The run directory holds ``config.json``, ``metrics.csv`` (a row per generation), ``pareto_front.csv`` and
-``pareto_teams.pt`` (the final population's non-dominated teams and their weights), ``lineage.csv`` (every policy
-and its parents), ``checkpoint.pt`` and ``training.png``. All are written atomically.
+The run directory holds ``config.json`` (:func:`config_json`: the config and the environment version),
+``metrics.csv`` (a row per generation), ``pareto_front.csv`` and ``pareto_teams.pt`` (the final population's
+non-dominated teams and their weights), ``lineage.csv`` (every policy and its parents), ``checkpoint.pt`` and
+``training.png``. All are written atomically.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import torch
 from tqdm import tqdm
 
 from leaderboard.metrics import hypervolume, pareto_front
+from mining_env import ENV_VERSION
 from mining_env.config import CLASS_NAMES, N_CLASSES, layout_for_seed
 from moiim.composition import softmax, update_weights
 from moiim.config import RUN_CONTROL_FIELDS, TrainConfig
@@ -300,7 +302,7 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
             raise ValueError(f"--resume: {checkpoint} was written by another config; its config.json is the one "
                              f"to resume with (only {', '.join(RUN_CONTROL_FIELDS)} may change)")
         state["config"] = config.to_dict()
-        write_json_atomic(out / "config.json", config.to_dict())
+        write_json_atomic(out / "config.json", config_json(config))
         run = MOIIM.from_state_dict(state)
         _log.info("--resume: continuing %s from its checkpoint at generation %d, %d frames", out, run.generation,
                   run.frames)
@@ -308,7 +310,7 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
         if (out / "metrics.csv").exists() and not resume:
             raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
         out.mkdir(parents=True, exist_ok=True)
-        write_json_atomic(out / "config.json", config.to_dict())
+        write_json_atomic(out / "config.json", config_json(config))
         run = MOIIM(config)
         started = time.perf_counter()
         run.start()
@@ -347,5 +349,14 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
     return pd.DataFrame(run.metrics)
 
 
+def config_json(config: TrainConfig) -> dict[str, Any]:
+    """What ``config.json`` holds: the config's fields and the environment version the run played."""
+    return {"env_version": ENV_VERSION, **config.to_dict()}
+
+
 def load_config(out: str | Path) -> TrainConfig:
-    return TrainConfig.from_dict(json.loads((Path(out) / "config.json").read_text()))
+    """The config of the run in ``out``; its ``env_version`` is dropped (a run written before it was recorded has
+    none), ``leaderboard.validate`` is what checks it."""
+    values = json.loads((Path(out) / "config.json").read_text())
+    values.pop("env_version", None)
+    return TrainConfig.from_dict(values)
