@@ -4,12 +4,12 @@ PIP := $(VENV)/bin/pip
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench figures paper clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
-	$(PIP) install --quiet -c constraints.txt -e ".[dev,render]"
+	$(PIP) install --quiet -c constraints.txt -e ".[dev,render,ray]"
 	touch $(STAMP)
 
 # A random team on c3 (last frame and episode GIF), then a short real MOI-IM training (a few minutes):
@@ -26,6 +26,23 @@ bench: $(STAMP)
 	$(PY) benchmarks/engine.py
 	$(PY) benchmarks/training.py
 	$(PY) benchmarks/training_baselines.py
+
+# The paper's figures and the leaderboard page, redrawn from the stored results (leaderboard/results) in seconds.
+figures: $(STAMP)
+	$(PY) -m leaderboard figures
+	$(PY) -m leaderboard build
+
+# Every run behind the stored results, then their scores, figures and page: about 9 CPU-hours, i.e. 4.5 hours
+# with the default two workers (README, "The leaderboard"). Add RAY=auto to run the sweeps on a Ray cluster.
+WORKERS ?= 2
+SWEEP = $(PY) -m leaderboard sweep --workers $(WORKERS) $(if $(RAY),--ray $(RAY))
+paper: $(STAMP)
+	$(SWEEP) --presets c3 --learners moiim nsga2 spea2 moaim mrl random-search --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c3 --learners moaim --seeds 0 1 --frames 7e6 --root runs/long
+	$(SWEEP) --presets c4 --learners moiim moiim-uniform moiim-uniform-pf moiim-chebyshev --seeds 0 1 2 3 4 --frames 1.5e6
+	$(PY) -m leaderboard score runs/sweep
+	$(PY) -m leaderboard score runs/long --label 7M
+	$(MAKE) figures
 
 clean:
 	rm -rf $(VENV) runs

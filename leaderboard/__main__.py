@@ -31,7 +31,8 @@ def _sweep(args: argparse.Namespace) -> int:
 def _score(args: argparse.Namespace) -> int:
     from leaderboard.score import score_runs, sweep_runs, write_results
 
-    runs = [run for root in args.roots for run in sweep_runs(root)]
+    runs = [(run_dir, f"{learner}@{args.label}" if args.label else learner)
+            for root in args.roots for run_dir, learner in sweep_runs(root)]
     if not runs:
         print(f"no finished runs under {', '.join(map(str, args.roots))} (expected ROOT/<preset>/<learner>/seed<k>)")
         return 1
@@ -89,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
 
     score = commands.add_parser("score", help="score finished runs into the stored results")
     score.add_argument("roots", nargs="*", type=Path, default=[Path("runs/sweep")], help="sweep roots")
+    score.add_argument("--label", help="appended to these runs' learner names as LEARNER@LABEL, e.g. 7M for runs "
+                       "that go on past the budget of the main table")
     score.add_argument("--results", **results)
     score.set_defaults(handler=_score)
 

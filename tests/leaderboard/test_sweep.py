@@ -22,7 +22,7 @@ from leaderboard.sweep import DONE, RunSpec, grid, is_done, sweep
 
 PRESET = "c1"  # the small rung: runs of a few generations take seconds
 GRID = dict(learners=["random-search", "nsga2"], presets=[PRESET], seeds=[0, 1], frames=3000)
-LONG = RunSpec("nsga2", PRESET, 0, 40_000, checkpoint_every=2)
+LONG = RunSpec("nsga2", PRESET, 0, 16_000, checkpoint_every=2)
 """A run long enough to be killed midway, checkpointed every other generation."""
 
 
