@@ -47,12 +47,12 @@ from typing import Callable, Sequence
 import numpy as np
 import pandas as pd
 
+from leaderboard.score import REFINED_COLUMNS, SUMMARY_COLUMNS
 from moiim.storage import write_bytes_atomic
 
-SUMMARY_COLUMNS = ("preset", "learner", "kind", "n_seeds", "metric", "mean", "low", "high")
 KINDS = ("learner", "reference")
-BUDGETS = ("best_refined_0.5M", "best_refined_1.0M", "best_refined_1.5M")
-"""The fixed frame budgets of the refined fraction, smallest first."""
+BUDGETS = REFINED_COLUMNS[:-1]
+"""The fixed frame budgets of the refined fraction, smallest first (``best_refined_end`` is the last column)."""
 
 ROLES = {"planner": "ceiling", "greedy-reactive": "no learning", "random-search": "floor"}
 """What the reference rows (and random search) stand for, shown beside their name (SPEC 4.4)."""

@@ -27,6 +27,7 @@ import itertools
 import json
 import logging
 import multiprocessing
+import os
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -171,6 +172,10 @@ def _ray(specs: Sequence[RunSpec], root: str, address: str):
     except ImportError as error:
         raise ImportError("--ray needs Ray: pip install 'cooperative-mining[ray]' (the ray extra)") from error
     if not ray.is_initialized():
+        if address == "local":
+            # Ray nices its workers (15) so that they yield to other work on the machine; here they are the work,
+            # and on a busy machine a niced run went 50 times slower.
+            os.environ.setdefault("RAY_worker_niceness", "0")
         ray.init(address=None if address == "local" else address, include_dashboard=False,
                  log_to_driver=False)
     task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES, retry_exceptions=False)(run_one)

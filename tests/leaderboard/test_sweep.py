@@ -109,8 +109,7 @@ def test_a_sweep_killed_midway_and_rerun_writes_the_files_of_one_never_killed(tm
 def test_ray_gives_the_local_scores_and_retries_a_killed_worker(local_sweep, states_root, tmp_path):
     ray = pytest.importorskip("ray", reason="the ray extra (pip install -e '.[ray]') runs the sweep on Ray")
     psutil = pytest.importorskip("psutil")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
+    try:  # the first sweep starts a local Ray instance, the second finds it running
         root, _ = local_sweep
         on_ray = tmp_path / "ray"
         assert [r["status"] for r in sweep(grid(**GRID), on_ray, ray_address="local", progress=False)] == \
