@@ -133,7 +133,9 @@ class BehaviourAutoencoder:
             torch.manual_seed(seed)
             self.encoder = _mlp(sizes).to(device)
             self.decoder = _mlp(sizes[::-1]).to(device)
-        self.optimizer = torch.optim.Adam([*self.encoder.parameters(), *self.decoder.parameters()], lr=config.lr)
+        # foreach: the multi-tensor Adam, exactly the default per-tensor loop's result on the CPU, in fewer calls.
+        self.optimizer = torch.optim.Adam([*self.encoder.parameters(), *self.decoder.parameters()], lr=config.lr,
+                                          foreach=True)
         # Normalisers, set by retrain: inputs (x - in_mean) / in_std, latent (z - z_mean) / z_std.
         n_in = sizes[0]
         self._stats = {"in_mean": torch.zeros(n_in, device=device), "in_std": torch.ones(n_in, device=device),
@@ -196,7 +198,7 @@ class BehaviourAutoencoder:
         loss_before = self._loss(x)
         for _ in range(steps):
             idx = torch.randint(len(x), (self.config.batch_size,), generator=generator, device=generator.device)
-            batch = x[idx.to(self.device)]
+            batch = x.index_select(0, idx.to(self.device))  # the rows x[idx], without advanced indexing's overhead
             loss = F.mse_loss(self.decoder(self.encoder(batch)), batch)
             self.optimizer.zero_grad()
             loss.backward()

@@ -159,10 +159,10 @@ class TrajectoryBuffer:
             raise ValueError(f"TrajectoryBuffer.sample: n={n!r} is invalid: expected an integer >= 1")
         # Slots below size are the stored ones, whether the buffer is filling or full, so no mapping is needed.
         flat = torch.randint(self.n_transitions, (n,), generator=generator, device=generator.device).to(self.device)
-        slots, t = flat // self.horizon, flat % self.horizon
-        d = self._data
-        return Transitions(d["obs"][slots, t], d["actions"][slots, t], d["next_obs"][slots, t],
-                           d["utility"][slots, t], t == self.horizon - 1)
+        # Row ``flat`` of the (capacity * horizon, ...) view is (slot flat // horizon, step flat % horizon).
+        rows = {name: tensor.flatten(0, 1).index_select(0, flat) for name, tensor in self._data.items()}
+        return Transitions(rows["obs"], rows["actions"], rows["next_obs"], rows["utility"],
+                           flat % self.horizon == self.horizon - 1)
 
     # -- checkpoints --------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

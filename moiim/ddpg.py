@@ -124,8 +124,14 @@ class DDPGStats(NamedTuple):
 
 @torch.no_grad()
 def _polyak(target: nn.Module, source: nn.Module, tau: float) -> None:
-    for t, s in zip(target.parameters(), source.parameters()):
-        t.lerp_(s, tau)
+    # One call for all tensors: the same lerp_ per tensor, without a Python loop.
+    torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
+
+
+def _adam(parameters, lr: float) -> torch.optim.Adam:
+    """Adam with the multi-tensor implementation: on the CPU it computes exactly what the default per-tensor loop
+    does (the same kernels, tensor by tensor) with a few calls per step instead of a dozen per parameter."""
+    return torch.optim.Adam(parameters, lr=lr, foreach=True)
 
 
 class DDPGLearner:
@@ -139,7 +145,7 @@ class DDPGLearner:
             self.critic = Critic(config.critic_hidden).to(device)
             actor = Actor(self.actor_hidden).to(device)
         self.critic_target = copy.deepcopy(self.critic)
-        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
+        self.critic_optimizer = _adam(self.critic.parameters(), config.critic_lr)
         self._set_actor(actor)
 
     @property
@@ -149,7 +155,7 @@ class DDPGLearner:
     def _set_actor(self, actor: Actor) -> None:
         self.actor = actor
         self.actor_target = copy.deepcopy(actor)
-        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=self.config.actor_lr)
+        self.actor_optimizer = _adam(self.actor.parameters(), self.config.actor_lr)
 
     def actor_vector(self) -> torch.Tensor:
         """The current actor's flat vector (a copy)."""
