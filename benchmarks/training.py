@@ -2,9 +2,13 @@
 
     python benchmarks/training.py [--preset paper-c3] [--generations 60]
 
-First ``moiim.train.train`` end to end (files and checkpoints included) for that many generations' frames, then
-the same steps of ``MOIIM`` timed one by one: the mainland (evaluation, buffers, NSGA-II), the islands' NS-ES
-and DDPG steps, and the period ends (autoencoder retrains, archives, migration).
+The steps of ``MOIIM`` timed one by one for that many generations: the mainland (evaluation, buffers, NSGA-II), the
+islands' NS-ES and DDPG steps, and the period ends (autoencoder retrains, archives, migration). After each
+generation, one rollout of the engine with per-agent policies alone (``mining_env.engine.rollout`` with a
+``moiim.policy.PolicyStack`` of random actors, one per agent, on the run's layout, ``B`` = the mainland's
+population, as ``benchmarks/engine.py`` (c)), so that both rates are measured under the same load; their ratio
+says how much of the engine's speed training keeps. Then ``moiim.train.train`` end to end (files and checkpoints
+included) for as many frames.
 """
 
 from __future__ import annotations
@@ -16,7 +20,9 @@ from collections import defaultdict
 
 import torch
 
+from mining_env.engine import BatchedMiningEngine, rollout
 from moiim.config import PRESETS, make_train_config
+from moiim.policy import PolicyStack, random_vectors
 from moiim.train import MOIIM, train
 
 
@@ -37,15 +43,30 @@ def main() -> None:
         spent[name] += time.perf_counter() - start
         return out
 
+    # The engine with policies at the mainland's batch size: random per-agent actors on the run's layout.
+    batch = config.population_size
+    engine = BatchedMiningEngine(run.env_config.replace(allow_unreachable=True), run.layout, batch_size=batch)
+    vectors = random_vectors(batch * run.layout.n_agents, torch.Generator().manual_seed(0), scale=config.init_scale)
+    stack = PolicyStack.from_vectors(vectors)
+    rollout(engine, stack.act_teams)  # warm up
+    engine_seconds = 0.0
+
     timed("start (generation 0)", run.start)
-    frames_start, wall_start = run.frames, time.perf_counter()
+    wall = 0.0
+    frames_start = run.frames
     for _ in range(args.generations):
+        started = time.perf_counter()
         generation = timed("mainland", run.mainland_generation)
         timed("islands (NS-ES, DDPG)", run.island_steps)
         if (run.generation - 1) % config.migration_period == 0:
             timed("period ends", run.end_period, generation)
-    wall = time.perf_counter() - wall_start
+        wall += time.perf_counter() - started
+        started = time.perf_counter()
+        rollout(engine, stack.act_teams)
+        engine_seconds += time.perf_counter() - started
     frames = run.frames - frames_start
+    training_rate = frames / wall
+    engine_rate = args.generations * batch * engine.config.max_steps / engine_seconds
 
     with tempfile.TemporaryDirectory() as out:
         started = time.perf_counter()
@@ -56,8 +77,10 @@ def main() -> None:
           f"M = {config.population_size} teams, Z = {config.es.population}")
     print(f"train() end to end: {metrics['frames'].iloc[-1]:,} frames in {end_to_end:.1f} s -> "
           f"{metrics['frames'].iloc[-1] / end_to_end:,.0f} frames/s with learning, files and checkpoints")
-    print(f"steps alone: {frames:,} frames in {wall:.1f} s -> {frames / wall:,.0f} frames/s "
+    print(f"steps alone: {frames:,} frames in {wall:.1f} s -> {training_rate:,.0f} frames/s "
           f"({wall / args.generations * 1e3:.0f} ms per generation)")
+    print(f"engine with per-agent policies, B = {batch}: {engine_rate:,.0f} env steps/s, one rollout after each "
+          f"generation; training / engine = {training_rate / engine_rate:.2f}")
     print(f"{'phase':<22}{'seconds':>9}{'share':>8}")
     for name, seconds in spent.items():
         if name.startswith("start"):
