@@ -239,7 +239,8 @@ def plot_lineage(lineage: pd.DataFrame, path: Path) -> Path:
 
 def paper_figures(results_dir: str | os.PathLike) -> list[Path]:
     """Figures 3 to 6 from the stored results (``runs.csv``, ``curves.csv``, ``fronts.csv``, ``lineage.csv`` of
-    ``results_dir``) into ``results_dir/figures``; a figure whose data is not stored yet is skipped."""
+    ``results_dir``) into ``results_dir/figures``, and the curves of any other preset stored (``<preset>_refined.png``);
+    a figure whose data is not stored yet is skipped."""
     results_dir = Path(results_dir)
     out = results_dir / "figures"
     runs = pd.read_csv(results_dir / "runs.csv")
@@ -249,11 +250,10 @@ def paper_figures(results_dir: str | os.PathLike) -> list[Path]:
     lineage = pd.read_csv(lineage_path) if lineage_path.exists() else pd.DataFrame(columns=["learner"])
     references = runs[runs["source"] == "reference"]
     written = []
-    for preset, figure in (("c3", "fig3_c3"), ("c4", "fig4_c4")):
-        if (curves["preset"] == preset).any():
-            written.append(plot_curves(curves[curves["preset"] == preset], references[references["preset"] ==
-                                       preset], f"{preset}: best team's refined fraction", out /
-                                       f"{figure}_refined.png"))
+    for preset in sorted(set(curves["preset"])):
+        figure = {"c3": "fig3_c3", "c4": "fig4_c4"}.get(preset, preset)  # other presets: e.g. ladder rungs
+        written.append(plot_curves(curves[curves["preset"] == preset], references[references["preset"] == preset],
+                                   f"{preset}: best team's refined fraction", out / f"{figure}_refined.png"))
     if (fronts["preset"] == "c3").any():
         written.append(plot_fronts(fronts[fronts["preset"] == "c3"], "c3: final fronts", out / "fig3_c3_fronts.png"))
     moiim = curves[curves["learner"].str.startswith("moiim")]

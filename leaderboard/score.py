@@ -245,9 +245,10 @@ def merge(stored: pd.DataFrame, new: pd.DataFrame) -> pd.DataFrame:
     """``stored`` with ``new``'s runs added: a run of ``new`` replaces every stored row of the same preset,
     learner and seed; sorted by them (stable, so a run's rows keep their order)."""
     if stored.empty:
-        return new.reset_index(drop=True)
-    replaced = stored.set_index(KEY).index.isin(new.set_index(KEY).index)
-    both = pd.concat([stored[~replaced], new], ignore_index=True)
+        both = new
+    else:
+        replaced = stored.set_index(KEY).index.isin(new.set_index(KEY).index)
+        both = pd.concat([stored[~replaced], new], ignore_index=True)
     return both.sort_values(KEY, kind="stable").reset_index(drop=True)
 
 

@@ -4,7 +4,8 @@ import matplotlib.image
 import numpy as np
 import pandas as pd
 
-from leaderboard.figures import plot_seeds, running_best
+from leaderboard.figures import PAPER_FIGURES, median_front, paper_figures, plot_seeds, running_best
+from leaderboard.score import lineage_rows
 
 
 def _metrics(frames, best):
@@ -30,3 +31,44 @@ def test_plot_seeds_writes_one_png_for_several_groups(tmp_path):
     out = plot_seeds(groups, tmp_path / "seeds.png")
     image = matplotlib.image.imread(out)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and image.shape[0] > 100 and image.shape[1] > 100
+
+
+def test_lineage_rows_count_descendants_and_keep_one_island():
+    # Archive member 0 (a mutation) grew ES products 1 and 2; 2 grew 3; a product of another island (4) is left out.
+    lineage = pd.DataFrame({"id": [0, 1, 2, 3, 4], "class": [1, 1, 1, 1, 0],
+                            "origin": ["mutation+ppo", "es", "es", "es", "es"], "generation": [0, 1, 1, 2, 2],
+                            "parents": ["", "0", "0", "2", "0"], "n_teams": [1, 1, 0, 1, 1],
+                            "mean_phi_0": [2.0, 4.0, np.nan, 0.0, 1.0], "mean_phi_1": [1.0, 0.0, np.nan, 2.0, 1.0]})
+    tree = lineage_rows(lineage, island=1, key={"preset": "c3", "learner": "moiim", "seed": 0},
+                        bounds=np.array([4.0, 2.0]), weights=np.array([0.2, 0.8]))
+    assert tree["id"].tolist() == [0, 1, 2, 3] and tree["parent"].tolist() == [-1, 0, 0, 2]
+    assert tree["descendants"].tolist() == [3, 0, 1, 0]
+    np.testing.assert_allclose(tree["fitness"], [0.2 * 0.5 + 0.8 * 0.5, 0.2, np.nan, 0.8])
+
+
+def test_paper_figures_from_stored_results(tmp_path):
+    frames = np.arange(0, 100_001, 25_000)
+    curves = pd.concat([pd.DataFrame({"preset": preset, "learner": learner, "seed": seed, "frames": frames,
+                                      "best_refined": np.linspace(0, 0.1 * (seed + 1), len(frames)),
+                                      "mu_rover": 0.5, "mu_excavator": 0.25, "mu_refiner": 0.25})
+                        for preset in ("c3", "c4") for learner in ("moiim", "nsga2") for seed in (0, 1)])
+    fronts = pd.DataFrame({"preset": "c3", "learner": ["moiim"] * 3 + ["nsga2"] * 2, "seed": [0, 0, 1, 0, 1],
+                           "phi0_norm": [0.9, 0.2, 0.5, 0.3, 0.1], "phi1_norm": [0.1, 0.8, 0.5, 0.3, 0.2]})
+    runs = pd.DataFrame({"preset": ["c3", "c4"], "learner": "planner", "seed": 0, "best_refined_end": 1.0,
+                         "source": "reference"})
+    lineage = pd.DataFrame({"preset": "c3", "learner": "moiim", "seed": 0, "island": 1, "id": [0, 1, 2],
+                            "parent": [-1, 0, 0], "origin": ["init", "es", "es"], "generation": [0, 1, 2],
+                            "descendants": [2, 0, 0], "fitness": [0.1, np.nan, 0.3]})
+    for name, table in (("curves", curves), ("fronts", fronts), ("runs", runs), ("lineage", lineage)):
+        table.to_csv(tmp_path / f"{name}.csv", index=False)
+    written = paper_figures(tmp_path)
+    assert sorted(p.name for p in written) == sorted(PAPER_FIGURES)
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in written)
+
+
+def test_median_front_is_what_half_of_the_seeds_attain():
+    fronts = pd.DataFrame({"seed": [0, 0, 1, 2], "phi0_norm": [1.0, 0.0, 0.5, 0.2],
+                           "phi1_norm": [0.0, 1.0, 0.5, 0.2]})
+    # Fronts {(1, 0), (0, 1)}, {(0.5, 0.5)}, {(0.2, 0.2)}: (0.5, 0) and (0, 0.5) are attained by seeds 0 and 1,
+    # (0.2, 0.2) by seeds 1 and 2, and nothing beyond them by two seeds.
+    np.testing.assert_allclose(median_front(fronts), [[0.0, 0.5], [0.2, 0.2], [0.5, 0.0]])
