@@ -30,8 +30,9 @@ objectives **maximised**) and hands it here with the teams. :func:`next_generati
 
 Every policy that a new team holds and that did not exist before is registered with its parents (``crossover``:
 ``t_y``'s policy and its partner; ``mutation``: the policy it perturbs, which after a team crossover may be the
-elite's). A policy neither spliced nor mutated keeps its id: ``t_y``'s own, or the elite's when a team crossover
-took it whole. Random draws use a ``numpy.random.Generator``.
+elite's), all of a generation's in one batch at its end, in the order they were made. A policy neither spliced
+nor mutated keeps its id: ``t_y``'s own, or the elite's when a team crossover took it whole. Random draws use a
+``numpy.random.Generator``.
 """
 
 from __future__ import annotations
@@ -160,24 +161,52 @@ def next_generation(teams: Teams, phi: np.ndarray, registry: PolicyRegistry, rng
     others = np.setdiff1d(np.arange(len(teams)), elites)
     playing = np.unique(teams.ids)
     vectors = dict(zip(playing.tolist(), registry.vectors(playing)))
+    births = _Births(len(registry))
     children_ids, children_classes = [], []
     for _ in range(len(teams) - n_elites):
         x = int(elites[rng.integers(n_elites)])
         y = crowded_tournament(rank, crowding, others, rng)
-        children_ids.append(_make_child(teams, x, y, vectors, registry, rng, generation, mutation_prob,
-                                        mutation_fraction, mutation_std_scale, crossover))
+        children_ids.append(_make_child(teams, x, y, vectors, births, rng, mutation_prob, mutation_fraction,
+                                        mutation_std_scale, crossover))
         children_classes.append(teams.classes[y])
+    births.register(registry, generation)
     new_teams = Teams(np.array(children_ids, dtype=np.int64).reshape(-1, teams.team_size),
                       np.array(children_classes, dtype=np.int64).reshape(-1, teams.team_size))
     return Generation(Teams.concatenate([teams[elites], new_teams]), elites, rank, crowding)
 
 
-def _make_child(teams: Teams, x: int, y: int, vectors: dict[int, torch.Tensor], registry: PolicyRegistry,
-                rng: np.random.Generator, generation: int, mutation_prob: float, mutation_fraction: float,
-                std_scale: float, crossover: str) -> list[int]:
-    """The ids of the new team made from elite ``x`` and non-elite ``y`` (crossover, then mutation);
-    ``vectors`` maps the id of every policy of the population to its weights. The operators act on ``y``'s
-    policies, not its slots: a policy that sits in several slots of ``y`` gives one new policy, in all of them."""
+class _Births:
+    """The new policies of a generation, given their ids as they are made and registered together at the end: the
+    registry's checks then run once per generation. Their parents are all in the evaluated population, which is
+    registered already."""
+
+    def __init__(self, first_id: int):
+        self.first_id = first_id
+        self.vectors: list[torch.Tensor] = []
+        self.classes: list[int] = []
+        self.origins: list[str] = []
+        self.parents: list[tuple[int, ...]] = []
+
+    def add(self, vector: torch.Tensor, cls: int, origin: str, parents: tuple[int, ...]) -> int:
+        """The id the policy will have."""
+        self.vectors.append(vector)
+        self.classes.append(cls)
+        self.origins.append(origin)
+        self.parents.append(parents)
+        return self.first_id + len(self.vectors) - 1
+
+    def register(self, registry: PolicyRegistry, generation: int) -> None:
+        if self.vectors:
+            registry.add(torch.stack(self.vectors), self.classes, self.origins, generation, self.parents)
+
+
+def _make_child(teams: Teams, x: int, y: int, vectors: dict[int, torch.Tensor], births: _Births,
+                rng: np.random.Generator, mutation_prob: float, mutation_fraction: float, std_scale: float,
+                crossover: str) -> list[int]:
+    """The ids of the new team made from elite ``x`` and non-elite ``y`` (crossover, then mutation), its new
+    policies added to ``births``; ``vectors`` maps the id of every policy of the population to its weights. The
+    operators act on ``y``'s policies, not its slots: a policy that sits in several slots of ``y`` gives one new
+    policy, in all of them."""
     own_ids = list(dict.fromkeys(int(i) for i in teams.ids[y]))  # y's distinct policies, in slot order
     own_class = {int(i): int(c) for i, c in zip(teams.ids[y], teams.classes[y])}
     from_x = _team_crossover_side(len(own_ids), rng) if crossover == "team" else np.ones(len(own_ids), bool)
@@ -198,7 +227,7 @@ def _make_child(teams: Teams, x: int, y: int, vectors: dict[int, torch.Tensor], 
         else:
             child[own] = partner
             continue
-        child[own] = int(registry.add(vector, cls, origin, generation, [parents])[0])
+        child[own] = births.add(vector, cls, origin, parents)
     return [child[int(own)] for own in teams.ids[y]]
 
 

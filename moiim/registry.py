@@ -79,12 +79,14 @@ class PolicyRegistry:
         return len(self._row)
 
     # -- registering -------------------------------------------------------------------------------------------
-    def add(self, vectors: torch.Tensor, classes: int | Sequence[int], origin: str, generation: int,
+    def add(self, vectors: torch.Tensor, classes: int | Sequence[int], origin: str | Sequence[str], generation: int,
             parents: Sequence[Sequence[int]] | None = None) -> np.ndarray:
         """Register ``n`` new policies and return their ids (consecutive, ascending).
 
-        ``vectors`` is ``(n, D)`` (or ``(D,)`` for one policy); ``classes`` one class for all or one per policy;
-        ``parents`` one id sequence per policy (``None``: no parents, only valid for ``init`` and ``ddpg``).
+        ``vectors`` is ``(n, D)`` (or ``(D,)`` for one policy); ``classes`` and ``origin`` one for all or one per
+        policy; ``parents`` one id sequence per policy (``None``: no parents, only valid for ``init`` and ``ddpg``).
+        The checks run once for the batch, so registering a generation's children together is cheaper than one by
+        one.
         """
         vectors = torch.as_tensor(vectors)
         if vectors.ndim == 1:
@@ -94,8 +96,12 @@ class PolicyRegistry:
             raise ValueError(f"vectors has shape {tuple(vectors.shape)}; expected (n, {self.dim})")
         if not torch.isfinite(vectors).all():
             raise ValueError("vectors holds NaN or infinite weights")
-        if origin not in ORIGINS:
-            raise ValueError(f"origin={origin!r} is invalid: expected one of {ORIGINS}")
+        origins = [origin] * n if isinstance(origin, str) else list(origin)
+        if len(origins) != n:
+            raise ValueError(f"origin has {len(origins)} entries; expected {n}, one per policy")
+        for o in set(origins):
+            if o not in ORIGINS:
+                raise ValueError(f"origin={o!r} is invalid: expected one of {ORIGINS}")
         if isinstance(generation, bool) or not isinstance(generation, (int, np.integer)) or generation < 0:
             raise ValueError(f"generation={generation!r} is invalid: expected an integer >= 0")
         classes = np.broadcast_to(np.asarray(classes, dtype=np.int64), (n,))
@@ -104,24 +110,23 @@ class PolicyRegistry:
         parent_lists = [()] * n if parents is None else [tuple(int(p) for p in ps) for ps in parents]
         if len(parent_lists) != n:
             raise ValueError(f"parents has {len(parent_lists)} entries; expected {n}, one per policy")
-        for ps in parent_lists:
-            if len(ps) not in PARENT_COUNTS[origin]:
-                raise ValueError(f"parents={ps} is invalid for origin {origin!r}: expected "
-                                 f"{' or '.join(map(str, PARENT_COUNTS[origin]))} parent id(s)")
+        for ps, o in zip(parent_lists, origins):
+            if len(ps) not in PARENT_COUNTS[o]:
+                raise ValueError(f"parents={ps} is invalid for origin {o!r}: expected "
+                                 f"{' or '.join(map(str, PARENT_COUNTS[o]))} parent id(s)")
             if any(p < 0 or p >= len(self) for p in ps):
                 raise ValueError(f"parents={ps} is invalid: ids must be registered, 0..{len(self) - 1}")
 
         first = len(self)
-        for i in range(n):
-            row = self._take_row()
-            self._storage[row] = vectors[i].to(self.dtype)
-            self._row.append(row)
-            self._class.append(int(classes[i]))
-            self._origin.append(ORIGINS.index(origin))
-            self._generation.append(int(generation))
-            self._parents.append(parent_lists[i])
-            self._n_teams.append(0)
-            self._phi_sum.append((0.0, 0.0))
+        rows = [self._take_row() for _ in range(n)]
+        self._storage[torch.tensor(rows, dtype=torch.int64)] = vectors.to(self.dtype)
+        self._row += rows
+        self._class += classes.tolist()
+        self._origin += [ORIGINS.index(o) for o in origins]
+        self._generation += [int(generation)] * n
+        self._parents += parent_lists
+        self._n_teams += [0] * n
+        self._phi_sum += [(0.0, 0.0)] * n
         self._held.update(range(first, first + n))
         return np.arange(first, first + n, dtype=np.int64)
 

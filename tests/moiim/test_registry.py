@@ -37,6 +37,21 @@ def test_ids_are_consecutive_and_weights_round_trip_exactly_past_the_initial_cap
     assert torch.equal(reg.vectors(np.arange(6)), v)
 
 
+def test_one_batch_of_mixed_origins_is_what_one_by_one_registration_gives():
+    reg, v = _small_tree()
+    one_by_one, _ = _small_tree()
+    children = [(1, "crossover", (0, 1)), (0, "mutation", (2,)), (1, "crossover+mutation", (3, 4))]
+    ids = reg.add(v[:3], [c for c, _, _ in children], [o for _, o, _ in children], 5, [p for _, _, p in children])
+    for vector, (cls, origin, parents) in zip(v[:3], children):
+        one_by_one.add(vector, cls, origin, 5, [parents])
+    assert ids.tolist() == [6, 7, 8]
+    assert reg.lineage().equals(one_by_one.lineage())
+    assert all(torch.equal(x, y) for x, y in zip(reg.state_dict().values(), one_by_one.state_dict().values())
+               if isinstance(x, torch.Tensor))
+    with pytest.raises(ValueError, match="origin has 1 entries; expected 2"):
+        reg.add(v[:2], 0, ["init"], 5)
+
+
 def test_vectors_are_copies():
     reg, v = _small_tree()
     reg.vectors([0])[0].fill_(99.0)
@@ -79,6 +94,7 @@ def test_evaluations_are_counted_once_per_team_with_the_mean_team_fitness(tmp_pa
     (dict(origin="mutation", parents=[(9,)]), "registered"),
     (dict(origin="init", parents=[(0,)]), "parents"),
     (dict(origin="es"), "parents"),
+    (dict(origin=["init", "copy"], vectors=_vectors(2)), "origin='copy'"),
     (dict(classes=3), "classes"),
     (dict(generation=-1), "generation"),
 ])
