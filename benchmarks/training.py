@@ -2,13 +2,13 @@
 
     python benchmarks/training.py [--preset paper-c3] [--generations 60]
 
-The steps of ``MOIIM`` timed one by one for that many generations: the mainland (evaluation, buffers, NSGA-II), the
-islands' NS-ES and DDPG steps, and the period ends (autoencoder retrains, archives, migration). After each
-generation, one rollout of the engine with per-agent policies alone (``mining_env.engine.rollout`` with a
-``moiim.policy.PolicyStack`` of random actors, one per agent, on the run's layout, ``B`` = the mainland's
-population, as ``benchmarks/engine.py`` (c)), so that both rates are measured under the same load; their ratio
-says how much of the engine's speed training keeps. Then ``moiim.train.train`` end to end (files and checkpoints
-included) for as many frames.
+The steps of ``MOIIM`` timed one by one for that many generations: the mainland (evaluation, buffers, NSGA-II; its
+engine call also plays the islands' first ES step), the islands' NS-ES and DDPG steps, and the period ends
+(autoencoder retrains, archives, migration). After each generation, one rollout of the engine with per-agent
+policies alone (``mining_env.engine.rollout`` with a ``moiim.policy.PolicyStack`` of random actors, one per agent,
+on the run's layout, ``B`` = the mainland's population, as ``benchmarks/engine.py`` (c)), so that both rates are
+measured under the same load; their ratio says how much of the engine's speed training keeps. Then
+``moiim.train.train`` end to end (files and checkpoints included) for as many frames.
 """
 
 from __future__ import annotations
@@ -56,8 +56,9 @@ def main() -> None:
     frames_start = run.frames
     for _ in range(args.generations):
         started = time.perf_counter()
-        generation = timed("mainland", run.mainland_generation)
-        timed("islands (NS-ES, DDPG)", run.island_steps)
+        plans = timed("islands (NS-ES, DDPG)", run.plan_island_steps)
+        generation = timed("mainland", run.mainland_generation, plans)
+        timed("islands (NS-ES, DDPG)", run.island_steps, plans)
         if (run.generation - 1) % config.migration_period == 0:
             timed("period ends", run.end_period, generation)
         wall += time.perf_counter() - started

@@ -5,8 +5,10 @@ Every transition ``(s_t, a_t, s_{t+1}, u_t)`` that a policy of class ``i`` makes
 its two readers want different views of the same data, so the buffer keeps whole trajectories:
 
 * the autoencoder (alg. 4 line 2) reads trajectories: :meth:`TrajectoryBuffer.trajectories`;
-* DDPG (alg. 4 line 6) reads uniform minibatches of single transitions: :meth:`TrajectoryBuffer.sample`,
-  each with the flag ``last`` that marks ``t = T - 1``, the step after which the episode was truncated.
+* DDPG (alg. 4 line 6) reads uniform minibatches of single transitions: :meth:`TrajectoryBuffer.draw` draws
+  their indices, :meth:`TrajectoryBuffer.transitions` reads them, each with the flag ``last`` that marks
+  ``t = T - 1``, the step after which the episode was truncated. The two are apart so that indices can be drawn
+  before the trajectories they read are added (``moiim.island``: a generation's draws come first).
 
 Storage is preallocated, fixed-size tensors of ``capacity`` trajectories of ``horizon`` steps; once full, the
 oldest trajectory is overwritten (cyclic). Every episode of the env lasts exactly ``T = max_steps`` steps
@@ -112,7 +114,11 @@ class TrajectoryBuffer:
         for name, value in batch.items():
             self._data[name][slots] = value[n - keep:].detach().to(self._data[name])
         self._next = (self._next + n) % self.capacity
-        self._size = min(self._size + n, self.capacity)
+        self._size = self.size_after(n)
+
+    def size_after(self, n: int) -> int:
+        """``len(self)`` once ``n`` more trajectories are added."""
+        return min(self._size + n, self.capacity)
 
     def add_rollout(self, obs: torch.Tensor, actions: torch.Tensor, next_obs: torch.Tensor, utility: torch.Tensor,
                     agent_classes: torch.Tensor, class_index: int) -> None:
@@ -151,14 +157,25 @@ class TrajectoryBuffer:
         newest = self._order().flip(0)[:-(-n // self.horizon)]
         return self._data["obs"][newest].reshape(-1, self._data["obs"].shape[-1])[:n]
 
-    def sample(self, n: int, generator: torch.Generator) -> Transitions:
-        """``n`` transitions drawn uniformly with replacement from all ``len(self) * horizon`` stored ones."""
-        if self._size == 0:
+    def draw(self, n: int, generator: torch.Generator, size: int | None = None) -> torch.Tensor:
+        """``n`` transition indices drawn uniformly with replacement, for :meth:`transitions`, from the
+        ``size * horizon`` transitions that a buffer of ``size`` trajectories holds (default ``len(self)``)."""
+        size = self._size if size is None else size
+        if size == 0:
             raise ValueError("TrajectoryBuffer is empty: add trajectories before sampling")
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ValueError(f"TrajectoryBuffer.sample: n={n!r} is invalid: expected an integer >= 1")
+            raise ValueError(f"TrajectoryBuffer.draw: n={n!r} is invalid: expected an integer >= 1")
+        if isinstance(size, bool) or not isinstance(size, int) or not 0 < size <= self.capacity:
+            raise ValueError(f"TrajectoryBuffer.draw: size={size!r} is invalid: expected 1..{self.capacity}")
+        return torch.randint(size * self.horizon, (n,), generator=generator, device=generator.device)
+
+    def transitions(self, flat: torch.Tensor) -> Transitions:
+        """The transitions at indices ``flat`` (:meth:`draw`), all of which this buffer must hold."""
+        if len(flat) and int(flat.max()) >= self.n_transitions:  # drawn for a fuller buffer than this one
+            raise ValueError(f"TrajectoryBuffer.transitions: index {int(flat.max())} is past the "
+                             f"{self.n_transitions} stored transitions")
         # Slots below size are the stored ones, whether the buffer is filling or full, so no mapping is needed.
-        flat = torch.randint(self.n_transitions, (n,), generator=generator, device=generator.device).to(self.device)
+        flat = flat.to(self.device)
         # Row ``flat`` of the (capacity * horizon, ...) view is (slot flat // horizon, step flat % horizon).
         rows = {name: tensor.flatten(0, 1).index_select(0, flat) for name, tensor in self._data.items()}
         return Transitions(rows["obs"], rows["actions"], rows["next_obs"], rows["utility"],

@@ -33,10 +33,12 @@ crosses the map in 20 steps, and an episode is 50, so a longer horizon would mos
 
 Use: one :class:`DDPGLearner` per island keeps its critic (and target critic) from generation to generation,
 so the value of the class utility keeps being refined as the buffer changes. :meth:`DDPGLearner.train` takes
-the actor to start from (a flat vector, e.g. the island's current policy; it also resets the target actor and
-the actor's optimiser) or ``None`` to continue from the last one, and returns the trained actor's flat vector.
-Initial weights come from ``seed`` (inside ``torch.random.fork_rng``; the global RNG is left alone),
-minibatches from the ``torch.Generator`` passed to ``train``.
+the minibatches to step on, the actor to start from (a flat vector, e.g. the island's current policy; it also
+resets the target actor and the actor's optimiser) or ``None`` to continue from the last one, and returns the
+trained actor's flat vector. Initial weights come from ``seed`` (inside ``torch.random.fork_rng``; the global RNG
+is left alone), minibatches from :meth:`DDPGLearner.draw_minibatches` and the ``torch.Generator`` passed to it,
+which may run before the buffer holds the transitions they read (``moiim.island`` draws a generation's minibatches
+before the mainland feeds the buffer).
 """
 
 from __future__ import annotations
@@ -161,20 +163,27 @@ class DDPGLearner:
         """The current actor's flat vector (a copy)."""
         return actor_to_vector(self.actor)
 
-    def train(self, buffer: TrajectoryBuffer, steps: int, generator: torch.Generator,
-              start_from: torch.Tensor | None = None) -> tuple[torch.Tensor, DDPGStats]:
-        """``steps`` DDPG updates on minibatches of ``buffer`` (alg. 4 line 6); returns the actor's flat vector.
-
-        ``start_from``: a flat actor vector to restart the actor, its target and its optimiser from (the island's
-        current policy), or ``None`` to go on from the current actor.
-        """
+    def draw_minibatches(self, buffer: TrajectoryBuffer, steps: int, generator: torch.Generator,
+                         size: int | None = None) -> list[torch.Tensor]:
+        """The transition indices of ``steps`` minibatches of ``buffer`` once it holds ``size`` trajectories
+        (default: as many as now), for :meth:`train`."""
         if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
-            raise ValueError(f"DDPGLearner.train: steps={steps!r} is invalid: expected an integer >= 0")
+            raise ValueError(f"DDPGLearner.draw_minibatches: steps={steps!r} is invalid: expected an integer >= 0")
+        return [buffer.draw(self.config.batch_size, generator, size) for _ in range(steps)]
+
+    def train(self, buffer: TrajectoryBuffer, minibatches: list[torch.Tensor],
+              start_from: torch.Tensor | None = None) -> tuple[torch.Tensor, DDPGStats]:
+        """A DDPG update on each of ``minibatches`` of ``buffer`` (alg. 4 line 6); returns the actor's flat vector.
+
+        ``minibatches``: transition indices from :meth:`draw_minibatches`. ``start_from``: a flat actor vector to
+        restart the actor, its target and its optimiser from (the island's current policy), or ``None`` to go on
+        from the current actor.
+        """
         if start_from is not None:
             self._set_actor(vector_to_actor(start_from.detach().to(torch.float32), self.actor_hidden).to(self.device))
         cfg, totals = self.config, torch.zeros(3, device=self.device)
-        for _ in range(steps):
-            batch = buffer.sample(cfg.batch_size, generator)
+        for indices in minibatches:
+            batch = buffer.transitions(indices)
             obs, actions, next_obs = (x.to(self.device, torch.float32) for x in batch[:3])
             utility = batch.utility.to(self.device, torch.float32)
             with torch.no_grad():
@@ -194,7 +203,7 @@ class DDPGLearner:
             _polyak(self.critic_target, self.critic, cfg.tau)
             _polyak(self.actor_target, self.actor, cfg.tau)
             totals += torch.stack([critic_loss.detach(), actor_loss.detach(), q.detach().mean()])
-        means = (totals / steps).tolist() if steps else [float("nan")] * 3
+        means = (totals / len(minibatches)).tolist() if minibatches else [float("nan")] * 3
         return self.actor_vector(), DDPGStats(*means)
 
     # -- checkpoints --------------------------------------------------------------------------------------------

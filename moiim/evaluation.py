@@ -1,5 +1,9 @@
 """Team evaluation: every team plays one episode on the batched engine, all teams in one batch (alg. 3, line 3).
 
+Batches of teams that are ready at the same time can share one engine call
+(:meth:`TeamEvaluator.evaluate_together`): a rollout's cost is mostly per step, whatever the batch, and episodes
+never interact, so each batch's outcome is the one it would have alone (bit for bit on the CPU).
+
 A team's agents play the run's fixed layout: the ores, the start positions and the observation radii of its
 slots come from the layout, the classes from the team (compositions differ between teams, SPEC 3). Every agent
 has its own weights: the ``B * S`` flat vectors of a batch of teams become one ``PolicyStack``.
@@ -34,6 +38,16 @@ class Evaluation:
     rollout: Rollout | None
     """The engine's rollout, with the per-agent trajectories when recorded (``None`` once restored from a
     checkpoint, which keeps only the numbers above)."""
+
+    def teams(self, part: slice) -> "Evaluation":
+        """The outcome of the teams ``part`` alone (views, not copies)."""
+        n = len(range(*part.indices(len(self.phi))))
+        frames = self.frames // len(self.phi) * n
+        episodes = {field.name: getattr(self.rollout, field.name)[part] for field in dataclasses.fields(Rollout)
+                    if isinstance(getattr(self.rollout, field.name), torch.Tensor)}
+        return Evaluation(phi=self.phi[part], phi_normalised=self.phi_normalised[part],
+                          refined_fraction=self.refined_fraction[part], class_credits=self.class_credits[part],
+                          frames=frames, rollout=dataclasses.replace(self.rollout, frames=frames, **episodes))
 
 
 class TeamEvaluator:
@@ -75,3 +89,12 @@ class TeamEvaluator:
                           refined_fraction=result.refined_fraction.double().cpu().numpy(),
                           class_credits=result.class_credits.double().cpu().numpy(),
                           frames=result.frames, rollout=result)
+
+    def evaluate_together(self, batches: list[tuple[np.ndarray, torch.Tensor]],
+                          record: bool = False) -> list[Evaluation]:
+        """:meth:`evaluate` each ``(classes, vectors)`` of ``batches`` in one engine call: one :class:`Evaluation`
+        per batch, the one it would have alone."""
+        together = self.evaluate(np.concatenate([np.asarray(classes) for classes, _ in batches]),
+                                 torch.cat([vectors for _, vectors in batches]), record=record)
+        ends = np.cumsum([len(classes) for classes, _ in batches]).tolist()
+        return [together.teams(slice(start, end)) for start, end in zip([0] + ends[:-1], ends)]

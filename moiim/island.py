@@ -5,8 +5,8 @@ An island lives through *periods* (alg. 2's outer iterations, ``TrainConfig.migr
 * :meth:`Island.retrain` (alg. 4, line 2): retrain the autoencoder on the buffer and re-project both archives
   into the new latent space; :meth:`Island.draw_parent` (line 3): draw the policy the ES starts from with the
   sampling strategy ``chi``;
-* :meth:`Island.es_step` and :meth:`Island.ddpg_steps`, once per mainland generation (lines 4-6, in lock step
-  with the mainland);
+* :meth:`Island.es_steps` and :meth:`Island.ddpg_steps`, once per mainland generation (lines 4-6, in lock step
+  with the mainland), on the random draws that :meth:`Island.plan_steps` made before the mainland's generation;
 * :meth:`Island.end_period` (line 7): the ES result ``theta^n`` and the DDPG actor ``theta^pg`` are registered
   and enter both archives.
 
@@ -21,6 +21,8 @@ count.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -33,12 +35,27 @@ from moiim.buffers import TrajectoryBuffer
 from moiim.config import TrainConfig
 from moiim.ddpg import DDPGLearner
 from moiim.diagnostics import PROBE_STATES, action_change
+from mining_env.engine import Rollout
 from moiim.evaluation import TeamEvaluator
 from moiim.mainland import mutate
-from moiim.novelty_es import es_step, knn_novelty
+from moiim.novelty_es import draw_noise, es_step, knn_novelty, perturbed
 from moiim.registry import PolicyRegistry
 from moiim.sampling import sample_parent
 from moiim.teams import Teams
+
+
+@dataclass
+class IslandPlan:
+    """An island's steps of one generation, drawn before the mainland's generation: ``moiim.train`` rolls the
+    first ES step out in the mainland's batch, and the torch generator is read in the order it was when each
+    island drew as it stepped (ES noise, then DDPG minibatches, island by island), which no draw depends on."""
+
+    es_noise: list[torch.Tensor]
+    """The noise of each ES step (``novelty_es.draw_noise``)."""
+    minibatches: list[torch.Tensor]
+    """The transition indices of each DDPG step, in the buffer as the mainland's generation leaves it."""
+    first_es_rollout: Rollout | None = None
+    """The first ES step's episodes (:meth:`Island.first_es_teams`) once played; ``None``: not played yet."""
 
 
 class Island:
@@ -112,33 +129,60 @@ class Island:
         self.es_theta = registry.vectors([self.es_parent])[0]
         self.es_team = self._teams[self.es_parent]
 
-    def _play_in_es_team(self, vectors: torch.Tensor, evaluator: TeamEvaluator
-                         ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
-        """Roll ``vectors`` out in the ES parent's place in its team (every slot the parent plays, so that a shared
-        team stays shared): the trajectories ``next_obs``, ``actions`` of the first of those slots, each vector's
-        mean class utility per agent-step over its slots, and the frames used."""
+    def _es_teams(self, vectors: torch.Tensor) -> tuple[np.ndarray, torch.Tensor]:
+        """The teams that play ``vectors`` in the ES parent's place in its team (every slot the parent plays, so
+        that a shared team stays shared): their classes ``(n, S)`` and flat weights ``(n * S, D)``."""
         classes, team, slots = self.es_team
         batch = team.unsqueeze(0).repeat(len(vectors), 1, 1)
         batch[:, slots] = vectors.to(batch.dtype).unsqueeze(1)
-        result = evaluator.evaluate(np.tile(classes, (len(vectors), 1)), batch.flatten(0, 1), record=True).rollout
+        return np.tile(classes, (len(vectors), 1)), batch.flatten(0, 1)
+
+    def _in_es_team(self, result: Rollout) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
+        """What the episodes of :meth:`_es_teams` tell of their vectors: the trajectories ``next_obs``, ``actions``
+        of the first of the parent's slots, each vector's mean class utility per agent-step over its slots, and
+        the frames used."""
+        slots = self.es_team[2]
         first = int(slots[0])
         utility = result.utility[:, :, torch.from_numpy(np.asarray(slots))].mean(dim=(1, 2))
         return result.next_obs[:, :, first], result.actions[:, :, first], utility, result.frames
 
-    def es_step(self, evaluator: TeamEvaluator, generator: torch.Generator) -> int:
-        """Alg. 4, line 5: one NS-ES step of the period's search; returns the frames it used."""
-        def describe(vectors: torch.Tensor) -> tuple[torch.Tensor, int]:
-            next_obs, actions, _, frames = self._play_in_es_team(vectors, evaluator)
-            return self.autoencoder.encode(next_obs, actions), frames
+    def plan_steps(self, generator: torch.Generator, new_trajectories: int) -> IslandPlan:
+        """Draw this generation's ES noise and DDPG minibatches, before the mainland adds ``new_trajectories`` to
+        the buffer."""
+        es_noise = [draw_noise(self.es_theta, generator, self.config.es)
+                    for _ in range(self.config.es_steps_per_generation)]
+        minibatches = self.ddpg.draw_minibatches(self.buffer, self.config.ddpg_steps_per_generation, generator,
+                                                 self.buffer.size_after(new_trajectories))
+        return IslandPlan(es_noise, minibatches)
 
-        archive = torch.as_tensor(self.novelty.descriptors, dtype=torch.float32)
-        self.es_theta, stats = es_step(self.es_theta, describe, archive, generator, self.config.es)
-        self.stats["es_novelty"] = stats.mean_novelty
-        return stats.frames
+    def first_es_teams(self, plan: IslandPlan) -> tuple[np.ndarray, torch.Tensor]:
+        """The teams of the plan's first ES step, to play before the step (``plan.first_es_rollout``)."""
+        return self._es_teams(perturbed(self.es_theta, plan.es_noise[0], self.config.es))
 
-    def ddpg_steps(self, generator: torch.Generator) -> None:
-        """Alg. 4, line 6: DDPG updates on the buffer, with the class utility as reward."""
-        _, stats = self.ddpg.train(self.buffer, self.config.ddpg_steps_per_generation, generator)
+    def es_steps(self, plan: IslandPlan, evaluator: TeamEvaluator) -> int:
+        """Alg. 4, line 5: the plan's NS-ES steps of the period's search; returns the frames they used."""
+        frames = 0
+        for step, eps in enumerate(plan.es_noise):
+            played = plan.first_es_rollout if step == 0 else None
+            describe = partial(self._describe, evaluator=evaluator, played=played)
+            archive = torch.as_tensor(self.novelty.descriptors, dtype=torch.float32)
+            self.es_theta, stats = es_step(self.es_theta, describe, archive, eps, self.config.es)
+            self.stats["es_novelty"] = stats.mean_novelty
+            frames += stats.frames
+        return frames
+
+    def _describe(self, vectors: torch.Tensor, evaluator: TeamEvaluator,
+                  played: Rollout | None) -> tuple[torch.Tensor, int]:
+        """NS-ES's ``describe``: the descriptors of ``vectors`` played in the ES team, and the frames used;
+        ``played``: their episodes if already played."""
+        if played is None:
+            played = evaluator.evaluate(*self._es_teams(vectors), record=True).rollout
+        next_obs, actions, _, frames = self._in_es_team(played)
+        return self.autoencoder.encode(next_obs, actions), frames
+
+    def ddpg_steps(self, plan: IslandPlan) -> None:
+        """Alg. 4, line 6: DDPG updates on the plan's minibatches of the buffer, with the class utility as reward."""
+        _, stats = self.ddpg.train(self.buffer, plan.minibatches)
         self.stats.update(critic_loss=stats.critic_loss, actor_loss=stats.actor_loss)
 
     def end_period(self, registry: PolicyRegistry, evaluator: TeamEvaluator, generation: int
@@ -150,7 +194,8 @@ class Island:
         ddpg_id = registry.add(self.ddpg.actor_vector(), self.cls, "ddpg", generation, ddpg_parents)
         self.last_ddpg_id = int(ddpg_id[0])
         ids = np.concatenate([es_id, ddpg_id])
-        next_obs, actions, utility, frames = self._play_in_es_team(registry.vectors(ids), evaluator)
+        played = evaluator.evaluate(*self._es_teams(registry.vectors(ids)), record=True).rollout
+        next_obs, actions, utility, frames = self._in_es_team(played)
         self.observe(ids, next_obs, actions)
         diagnostics = {**self._diagnose(int(es_id[0]), generation), "ddpg_product": int(ddpg_id[0]),
                        "utility_es": float(utility[0]), "utility_ddpg": float(utility[1])}

@@ -29,8 +29,9 @@ moves about as much at a typical novelty ``eta ~ 0.3`` in the standardised laten
 
 How a perturbed policy is described is the caller's business (SPEC 3: roll it out in the team it last played
 in, and count those frames): ``describe`` takes the ``(Z, D)`` perturbed vectors and returns their ``(Z, 2)``
-descriptors and the number of environment frames it used. The noise is drawn from a ``torch.Generator`` passed
-by the caller, so a seed fixes the step.
+descriptors and the number of environment frames it used. The noise is drawn apart, by :func:`draw_noise` from a
+``torch.Generator`` passed by the caller, so that a seed fixes the step and a caller may draw it, and roll out
+:func:`perturbed` vectors, before the step (``moiim.train`` rolls the islands' first ES step out with the mainland).
 """
 
 from __future__ import annotations
@@ -117,29 +118,44 @@ def centred_ranks(x: torch.Tensor) -> torch.Tensor:
     return ranks / (len(x) - 1) - 0.5
 
 
-def es_step(theta: torch.Tensor, describe: Describe, archive: torch.Tensor, generator: torch.Generator,
+def draw_noise(theta: torch.Tensor, generator: torch.Generator, config: ESConfig = ESConfig()) -> torch.Tensor:
+    """Alg. 1 line 2: the ``(Z, D)`` noise ``eps`` of one step from ``theta (D,)`` (with ``update="ranked"``,
+    rows ``j`` and ``j + Z/2`` are the mirrored pair ``eps_j``, ``-eps_j``)."""
+    if theta.ndim != 1:
+        raise ValueError(f"draw_noise: theta has shape {tuple(theta.shape)}; expected a flat vector (D,)")
+    mirrored = config.update == "ranked"
+    # Drawn on the generator's device so that a seed gives the same noise everywhere.
+    eps = torch.randn(config.population // 2 if mirrored else config.population, theta.numel(),
+                      generator=generator, device=generator.device, dtype=theta.dtype).to(theta.device)
+    return torch.cat([eps, -eps]) if mirrored else eps
+
+
+def _scale(theta: torch.Tensor, config: ESConfig) -> torch.Tensor:
+    # With noise_scale="layer" the step runs in coordinates theta / scale, where each layer's RMS weight is 1.
+    return layer_rms(theta) if config.noise_scale == "layer" else torch.ones_like(theta)
+
+
+def perturbed(theta: torch.Tensor, eps: torch.Tensor, config: ESConfig = ESConfig()) -> torch.Tensor:
+    """The ``(Z, D)`` perturbed vectors ``theta + sigma eps_i`` that alg. 1 line 3 describes."""
+    return theta + config.sigma * _scale(theta, config) * eps
+
+
+def es_step(theta: torch.Tensor, describe: Describe, archive: torch.Tensor, eps: torch.Tensor,
             config: ESConfig = ESConfig()) -> tuple[torch.Tensor, ESStats]:
-    """One NS-ES step (alg. 1) from ``theta (D,)`` against the novelty archive's descriptors ``archive (N, L)``.
+    """One NS-ES step (alg. 1) from ``theta (D,)`` with the noise ``eps`` (:func:`draw_noise`) against the novelty
+    archive's descriptors ``archive (N, L)``.
 
     Returns the new vector (``theta`` is not modified) and the step's :class:`ESStats`.
     """
-    if theta.ndim != 1:
-        raise ValueError(f"es_step: theta has shape {tuple(theta.shape)}; expected a flat vector (D,)")
+    if theta.ndim != 1 or eps.shape != (config.population, theta.numel()):
+        raise ValueError(f"es_step: theta has shape {tuple(theta.shape)} and eps {tuple(eps.shape)}; expected a "
+                         f"flat vector (D,) and ({config.population}, D)")
     z, sigma = config.population, config.sigma
-    mirrored = config.update == "ranked"
-    n_noise = z // 2 if mirrored else z
-    # Alg. 1 line 2, drawn on the generator's device so that a seed gives the same noise everywhere.
-    eps = torch.randn(n_noise, theta.numel(), generator=generator, device=generator.device,
-                      dtype=theta.dtype).to(theta.device)
-    if mirrored:
-        eps = torch.cat([eps, -eps])  # rows j and j + Z/2 are the pair theta +- sigma eps_j
-    # With noise_scale="layer" the step runs in coordinates theta / scale, where each layer's RMS weight is 1.
-    scale = layer_rms(theta) if config.noise_scale == "layer" else torch.ones_like(theta)
-    descriptors, frames = describe(theta + sigma * scale * eps)  # alg. 1 line 3
+    descriptors, frames = describe(perturbed(theta, eps, config))  # alg. 1 line 3
     if descriptors.shape[0] != z:
         raise ValueError(f"es_step: describe returned {descriptors.shape[0]} descriptors for {z} perturbations")
     novelty = knn_novelty(descriptors.to(theta), archive, config.k)
     # Alg. 1 line 4. With mirroring, sum_i rank_i eps_i over both halves is sum_j (r_j+ - r_j-) eps_j.
-    weights = centred_ranks(novelty) if mirrored else novelty
-    new_theta = theta + scale * (config.lr / (z * sigma) * (weights @ eps))
+    weights = centred_ranks(novelty) if config.update == "ranked" else novelty
+    new_theta = theta + _scale(theta, config) * (config.lr / (z * sigma) * (weights @ eps))
     return new_theta, ESStats(novelty.mean().item(), novelty.max().item(), int(frames))

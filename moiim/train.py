@@ -5,7 +5,8 @@ Read :func:`train` top to bottom: it is alg. 2. One run is:
     generation 0      alg. 2 lines 1-7: random pools, teams from mu, one mainland generation fills the buffers;
                       its elites enter the archives (alg. 3 line 13) and every island begins a period (alg. 4 l. 2-3)
     every generation  alg. 2 lines 10-11: a mainland generation (alg. 3) and, in lock step, each island's
-                      NS-ES and DDPG steps (alg. 4 lines 4-6)
+                      NS-ES and DDPG steps (alg. 4 lines 4-6); the islands draw their noise and minibatches
+                      first, so that the first ES step's episodes play in the mainland's engine call
     every period end  alg. 3 line 13 and alg. 4 line 7: elites and island products enter the archives;
                       alg. 2 line 12: the mu update; lines 13-14: migration; then each island begins its next period
 
@@ -26,7 +27,7 @@ import json
 import logging
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -40,7 +41,7 @@ from moiim.composition import softmax, update_weights
 from moiim.config import RUN_CONTROL_FIELDS, TrainConfig
 from moiim.diagnostics import BEST_TEAM_COLUMNS, ISLAND_COLUMNS, slot_shares, team_origins
 from moiim.evaluation import Evaluation, TeamEvaluator
-from moiim.island import Island
+from moiim.island import Island, IslandPlan
 from moiim.mainland import next_generation
 from moiim.migration import migrate
 from moiim.policy import n_parameters, random_vectors
@@ -100,11 +101,18 @@ class MOIIM:
             island.draw_parent(self.registry, self.target, self.rng)
 
     # -- alg. 3 ----------------------------------------------------------------------------------------------------
-    def mainland_generation(self):
-        """Evaluate every team on one episode, feed the buffers, and evolve the population (alg. 3, l. 2-12)."""
+    def mainland_generation(self, plans: Sequence[IslandPlan] = ()):
+        """Evaluate every team on one episode, feed the buffers, and evolve the population (alg. 3, l. 2-12).
+
+        The first ES step of each of ``plans`` (:meth:`plan_island_steps`) plays in the same engine call: one
+        rollout of many teams costs about as much as one of few."""
         teams = self.teams
-        evaluation = self.evaluator.evaluate(teams.classes, self.registry.vectors(teams.ids.reshape(-1)),
-                                             record=True)
+        with_es = [(island, plan) for island, plan in zip(self.islands, plans) if plan.es_noise]
+        evaluation, *es_evaluations = self.evaluator.evaluate_together(
+            [(teams.classes, self.registry.vectors(teams.ids.reshape(-1)))]
+            + [island.first_es_teams(plan) for island, plan in with_es], record=True)
+        for (_, plan), es_evaluation in zip(with_es, es_evaluations):
+            plan.first_es_rollout = es_evaluation.rollout
         self.frames += evaluation.frames
         self.last = evaluation
         self._record_best_team(teams, evaluation)
@@ -150,11 +158,16 @@ class MOIIM:
                                   self.last.phi_normalised[elites], generation.rank[elites] == 0)
 
     # -- alg. 4, lines 4-6, in lock step ------------------------------------------------------------------------
-    def island_steps(self) -> None:
-        for island in self.islands:
-            for _ in range(self.config.es_steps_per_generation):
-                self.frames += island.es_step(self.evaluator, self.generator)
-            island.ddpg_steps(self.generator)
+    def plan_island_steps(self) -> list[IslandPlan]:
+        """Each island's random draws of this generation, made before the mainland's generation in the order the
+        islands step in (ES noise, then DDPG minibatches, island by island)."""
+        return [island.plan_steps(self.generator, int((self.teams.classes == island.cls).sum()))
+                for island in self.islands]
+
+    def island_steps(self, plans: list[IslandPlan]) -> None:
+        for island, plan in zip(self.islands, plans):
+            self.frames += island.es_steps(plan, self.evaluator)
+            island.ddpg_steps(plan)
 
     # -- the end of a period ------------------------------------------------------------------------------------
     def end_period(self, generation) -> None:
@@ -322,8 +335,9 @@ def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: 
     done, last_checkpoint = 0, time.monotonic()
     while run.frames < config.total_frames and (max_generations is None or done < max_generations):
         started, frames_before = time.perf_counter(), run.frames
-        generation = run.mainland_generation()                          # alg. 2 line 10, alg. 3
-        run.island_steps()                                              # alg. 2 line 11, alg. 4 lines 4-6
+        plans = run.plan_island_steps()                                 # the islands' draws, made first
+        generation = run.mainland_generation(plans)                     # alg. 2 line 10, alg. 3
+        run.island_steps(plans)                                         # alg. 2 line 11, alg. 4 lines 4-6
         if (run.generation - 1) % config.migration_period == 0:       # generation 1 was alg. 2 line 7
             run.end_period(generation)                                  # alg. 2 lines 12-14
         run.wall_seconds += time.perf_counter() - started

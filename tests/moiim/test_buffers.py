@@ -50,7 +50,7 @@ def test_sampled_transitions_are_stored_ones_with_the_end_flag_at_the_last_step(
     horizon = 5
     buffer = TrajectoryBuffer(capacity=4, horizon=horizon, dtype=torch.float64)
     buffer.add(*coded(range(6), horizon))  # holds trajectories 2..5
-    batch = buffer.sample(2000, torch.Generator().manual_seed(0))
+    batch = buffer.transitions(buffer.draw(2000, torch.Generator().manual_seed(0)))
     code = batch.obs[:, 0]
     ids, t = (code // 100).long(), (code % 100).long()
     assert set(ids.tolist()) == {2, 3, 4, 5}
@@ -66,11 +66,23 @@ def test_transitions_are_drawn_uniformly():
     horizon, capacity, draws = 5, 4, 40_000
     buffer = TrajectoryBuffer(capacity=capacity, horizon=horizon, dtype=torch.float64)
     buffer.add(*coded(range(7), horizon))
-    code = buffer.sample(draws, torch.Generator().manual_seed(1)).obs[:, 0].long()
+    code = buffer.transitions(buffer.draw(draws, torch.Generator().manual_seed(1))).obs[:, 0].long()
     cell = (code // 100 - 3) * horizon + code % 100  # 0 .. capacity * horizon - 1
     counts = torch.bincount(cell, minlength=capacity * horizon)
     assert len(counts) == capacity * horizon
     assert chisquare(counts.numpy()).pvalue > 1e-3
+
+
+def test_indices_drawn_for_a_fuller_buffer_are_read_once_it_is_filled():
+    buffer = TrajectoryBuffer(capacity=4, horizon=3, dtype=torch.float64)
+    buffer.add(*coded([0], 3))
+    indices = buffer.draw(500, torch.Generator().manual_seed(0), size=buffer.size_after(5))
+    assert torch.equal(indices, TrajectoryBuffer(capacity=4, horizon=3).draw(500, torch.Generator().manual_seed(0),
+                                                                             size=4))
+    with pytest.raises(ValueError, match="past the 3 stored"):
+        buffer.transitions(indices)
+    buffer.add(*coded(range(1, 6), 3))
+    assert set((buffer.transitions(indices).obs[:, 0] // 100).long().tolist()) == {2, 3, 4, 5}
 
 
 def test_add_rollout_takes_the_agents_of_one_class_episode_major():
@@ -103,14 +115,14 @@ def test_stored_data_carry_no_autograd_graph():
     buffer = TrajectoryBuffer(capacity=2, horizon=3)
     obs, actions, next_obs, utility = (x.float().requires_grad_() for x in coded([0], 3))
     buffer.add(obs, actions, next_obs, utility)
-    assert not any(x.requires_grad for x in buffer.sample(4, torch.Generator()))
+    assert not any(x.requires_grad for x in buffer.transitions(buffer.draw(4, torch.Generator())))
 
 
 def test_same_generator_seed_same_minibatches():
     buffer = TrajectoryBuffer(capacity=8, horizon=4)
     buffer.add(*coded(range(8), 4))
-    first = buffer.sample(64, torch.Generator().manual_seed(7))
-    again = buffer.sample(64, torch.Generator().manual_seed(7))
+    first = buffer.transitions(buffer.draw(64, torch.Generator().manual_seed(7)))
+    again = buffer.transitions(buffer.draw(64, torch.Generator().manual_seed(7)))
     assert all(torch.equal(x, y) for x, y in zip(first, again))
 
 
@@ -126,8 +138,8 @@ def test_state_dict_round_trip_through_a_weights_only_file():
     for original in (buffer, restored):  # both go on identically: same next slot
         original.add(*coded([9], 3))
     assert stored_ids(restored) == stored_ids(buffer)
-    a = buffer.sample(32, torch.Generator().manual_seed(3))
-    b = restored.sample(32, torch.Generator().manual_seed(3))
+    a = buffer.transitions(buffer.draw(32, torch.Generator().manual_seed(3)))
+    b = restored.transitions(restored.draw(32, torch.Generator().manual_seed(3)))
     assert all(torch.equal(x, y) for x, y in zip(a, b))
     with pytest.raises(ValueError, match="capacity 5"):
         TrajectoryBuffer(capacity=4, horizon=3).load_state_dict(buffer.state_dict())
@@ -140,7 +152,7 @@ def test_bad_input_is_refused_with_the_field_named():
         TrajectoryBuffer(capacity=2, horizon=2.5)
     buffer = TrajectoryBuffer(capacity=2, horizon=3)
     with pytest.raises(ValueError, match="empty"):
-        buffer.sample(4, torch.Generator())
+        buffer.transitions(buffer.draw(4, torch.Generator()))
     obs, actions, next_obs, utility = coded([0, 1], 3)
     with pytest.raises(ValueError, match=r"actions has shape \(2, 3, 20\)"):
         buffer.add(obs, obs, next_obs, utility)

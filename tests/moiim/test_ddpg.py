@@ -49,7 +49,8 @@ def test_ddpg_learns_the_one_dimensional_reach(buffer):
     start = random_vectors(1, torch.Generator().manual_seed(0))[0]
     learner = DDPGLearner(seed=0)
     assert reach_error(start) > 0.5
-    vector, stats = learner.train(buffer, steps=600, generator=torch.Generator().manual_seed(0), start_from=start)
+    minibatches = learner.draw_minibatches(buffer, 600, torch.Generator().manual_seed(0))
+    vector, stats = learner.train(buffer, minibatches, start_from=start)
     assert reach_error(vector) < 0.1
     assert stats.q_mean < 0  # every utility is <= 0
 
@@ -57,12 +58,12 @@ def test_ddpg_learns_the_one_dimensional_reach(buffer):
 def test_zero_steps_return_the_start_vector_and_none_continues(buffer):
     start = random_vectors(1, torch.Generator().manual_seed(1))[0]
     learner = DDPGLearner(seed=0)
-    same, stats = learner.train(buffer, steps=0, generator=torch.Generator(), start_from=start)
+    same, stats = learner.train(buffer, [], start_from=start)
     assert torch.equal(same, start)
     assert all(v != v for v in stats)  # NaN: no step was taken
-    first, _ = learner.train(buffer, steps=5, generator=torch.Generator().manual_seed(2))
+    first, _ = learner.train(buffer, learner.draw_minibatches(buffer, 5, torch.Generator().manual_seed(2)))
     assert not torch.equal(first, start)
-    second, _ = learner.train(buffer, steps=0, generator=torch.Generator())  # start_from=None: where it stopped
+    second, _ = learner.train(buffer, [])  # start_from=None: where it stopped
     assert torch.equal(second, first)
 
 
@@ -71,7 +72,7 @@ def test_seeded_training_is_deterministic_and_a_checkpoint_continues_identically
 
     def trained(seed):
         learner = DDPGLearner(DDPGConfig(batch_size=32), seed=seed)
-        learner.train(buffer, steps=20, generator=torch.Generator().manual_seed(7), start_from=start)
+        learner.train(buffer, learner.draw_minibatches(buffer, 20, torch.Generator().manual_seed(7)), start_from=start)
         return learner
 
     a, b = trained(0), trained(0)
@@ -83,7 +84,7 @@ def test_seeded_training_is_deterministic_and_a_checkpoint_continues_identically
     file.seek(0)
     restored = DDPGLearner(DDPGConfig(batch_size=32), seed=42)
     restored.load_state_dict(torch.load(file, weights_only=True))
-    results = [learner.train(buffer, steps=10, generator=torch.Generator().manual_seed(8))[0]
+    results = [learner.train(buffer, learner.draw_minibatches(buffer, 10, torch.Generator().manual_seed(8)))[0]
                for learner in (a, restored)]
     assert torch.equal(results[0], results[1])
 
@@ -99,8 +100,8 @@ def test_the_end_flag_stops_the_backup_only_when_asked(end_is_terminal, expected
     buffer.add(obs, torch.rand(n, 1, 3, generator=g) * 2 - 1, torch.rand(n, 1, 20, generator=g), torch.ones(n, 1))
     learner = DDPGLearner(DDPGConfig(gamma=0.5, tau=0.05, critic_lr=1e-3, batch_size=64,
                                      end_is_terminal=end_is_terminal))
-    learner.train(buffer, steps=600, generator=g)
-    _, stats = learner.train(buffer, steps=50, generator=g)
+    learner.train(buffer, learner.draw_minibatches(buffer, 600, g))
+    _, stats = learner.train(buffer, learner.draw_minibatches(buffer, 50, g))
     # Bootstrapped, DDPG settles about 7 % high: the actor picks the next action where the target critic errs
     # upwards (the overestimation TD3 was made against). Either way 1 and 2 are far apart.
     assert stats.q_mean == pytest.approx(expected_q, abs=0.25)
@@ -117,4 +118,4 @@ def test_bad_config_is_refused_with_the_field_named(changes, field):
 
 def test_a_vector_of_the_wrong_size_is_refused(buffer):
     with pytest.raises(ValueError, match="parameters"):
-        DDPGLearner().train(buffer, steps=1, generator=torch.Generator(), start_from=torch.zeros(10))
+        DDPGLearner().train(buffer, [], start_from=torch.zeros(10))

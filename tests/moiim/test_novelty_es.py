@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from moiim.novelty_es import ESConfig, centred_ranks, es_step, knn_novelty
+from moiim.novelty_es import ESConfig, centred_ranks, draw_noise, es_step, knn_novelty
 
 D = 16
 GAIN = 10.0
@@ -19,6 +19,10 @@ ARCHIVE = 0.3 * torch.randn(50, 2, generator=torch.Generator().manual_seed(123))
 
 def novelty_of(theta, config=ESConfig()):
     return knn_novelty(describe(theta[None])[0], ARCHIVE, config.k).item()
+
+
+def noise(theta, seed, config=ESConfig()):
+    return draw_noise(theta, torch.Generator().manual_seed(seed), config)
 
 
 def start():
@@ -51,7 +55,7 @@ def step_seeing_the_perturbations(config):
         return describe(vectors)
 
     theta = start()
-    new, stats = es_step(theta, recording, ARCHIVE, torch.Generator().manual_seed(0), config)
+    new, stats = es_step(theta, recording, ARCHIVE, noise(theta, 0, config), config)
     return theta, new, stats, seen[0]
 
 
@@ -84,30 +88,30 @@ def test_an_es_step_raises_novelty(update, min_fraction):
     config = ESConfig(update=update)
     theta = start()
     before = novelty_of(theta)
-    gains = torch.tensor([novelty_of(es_step(theta, describe, ARCHIVE, torch.Generator().manual_seed(seed),
-                                             config)[0]) - before for seed in range(40)])
+    gains = torch.tensor([novelty_of(es_step(theta, describe, ARCHIVE, noise(theta, seed, config), config)[0])
+                          - before for seed in range(40)])
     assert (gains > 0).float().mean() >= min_fraction
     assert gains.mean() > 0
 
     generator = torch.Generator().manual_seed(0)
     for _ in range(20):
-        theta, _ = es_step(theta, describe, ARCHIVE, generator, config)
+        theta, _ = es_step(theta, describe, ARCHIVE, draw_noise(theta, generator, config), config)
     assert novelty_of(theta) > before + 1.0  # the archive's cluster has a radius of about 0.6
 
 
 @pytest.mark.parametrize("update", ["raw", "ranked"])
 def test_same_generator_seed_same_step(update):
     config = ESConfig(update=update)
-    a, stats_a = es_step(start(), describe, ARCHIVE, torch.Generator().manual_seed(4), config)
-    b, stats_b = es_step(start(), describe, ARCHIVE, torch.Generator().manual_seed(4), config)
-    c, _ = es_step(start(), describe, ARCHIVE, torch.Generator().manual_seed(5), config)
+    a, stats_a = es_step(start(), describe, ARCHIVE, noise(start(), 4, config), config)
+    b, stats_b = es_step(start(), describe, ARCHIVE, noise(start(), 4, config), config)
+    c, _ = es_step(start(), describe, ARCHIVE, noise(start(), 5, config), config)
     assert torch.equal(a, b) and stats_a == stats_b
     assert not torch.equal(a, c)
 
 
 def test_a_describe_that_loses_perturbations_is_refused():
     with pytest.raises(ValueError, match="returned 9 descriptors for 10"):
-        es_step(start(), lambda v: describe(v[1:]), ARCHIVE, torch.Generator(), ESConfig())
+        es_step(start(), lambda v: describe(v[1:]), ARCHIVE, noise(start(), 0), ESConfig())
 
 
 @pytest.mark.parametrize("changes, field", [({"population": 1}, "population"), ({"sigma": 0.0}, "sigma"),
@@ -137,7 +141,7 @@ def test_layer_noise_scale_perturbs_and_steps_each_layer_in_units_of_its_rms_wei
             return torch.cat([moved, torch.zeros_like(moved)], dim=1), len(vectors)
 
         config = ESConfig(population=4, sigma=0.1, lr=0.05, update="ranked", noise_scale=noise_scale)
-        new, _ = es_step(theta, recording, torch.tensor([[-10.0, 0.0]]), torch.Generator().manual_seed(0), config)
+        new, _ = es_step(theta, recording, torch.tensor([[-10.0, 0.0]]), noise(theta, 0, config), config)
         return seen[0] - theta, new - theta
 
     absolute_noise, absolute_step = seen_and_new("absolute")

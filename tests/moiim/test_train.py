@@ -226,9 +226,10 @@ def test_shared_class_policies_stay_shared_through_generations_migrations_and_th
     run.start()
     _assert_shared(run.teams)
     for _ in range(5):
-        generation = run.mainland_generation()
+        plans = run.plan_island_steps()
+        generation = run.mainland_generation(plans)
         _assert_shared(run.teams)
-        run.island_steps()
+        run.island_steps(plans)
         if (run.generation - 1) % config.migration_period == 0:
             run.end_period(generation)
             _assert_shared(run.teams)

@@ -1,0 +1,24 @@
+import numpy as np
+import torch
+
+from mining_env.config import layout_for_seed
+from moiim.config import make_train_config
+from moiim.evaluation import TeamEvaluator
+from moiim.policy import random_vectors
+
+
+def test_batches_evaluated_together_get_what_each_gets_alone_bit_for_bit():
+    env = make_train_config("paper-c1").env_config().replace(max_steps=12)
+    layout = layout_for_seed(env)
+    evaluator = TeamEvaluator(env, layout)
+    rng, generator = np.random.default_rng(0), torch.Generator().manual_seed(0)
+    batches = [(rng.integers(0, 3, (b, layout.n_agents)), random_vectors(b * layout.n_agents, generator, scale=5.0))
+               for b in (4, 1, 3)]
+    together = evaluator.evaluate_together(batches, record=True)
+    for (classes, vectors), shared in zip(batches, together):
+        alone = evaluator.evaluate(classes, vectors, record=True)
+        assert shared.frames == shared.rollout.frames == alone.frames
+        for name in ("phi", "phi_normalised", "refined_fraction", "class_credits"):
+            assert np.array_equal(getattr(shared, name), getattr(alone, name))
+        for name in ("obs", "actions", "next_obs", "utility", "team_fitness", "ores_refined", "class_credits"):
+            assert torch.equal(getattr(shared.rollout, name), getattr(alone.rollout, name))
