@@ -47,6 +47,7 @@ from typing import Callable, Sequence
 import numpy as np
 import pandas as pd
 
+from leaderboard.figures import figure_caption
 from leaderboard.score import REFINED_COLUMNS, SUMMARY_COLUMNS
 from moiim.storage import write_bytes_atomic
 
@@ -98,20 +99,6 @@ COLUMNS = (
 )
 """The metrics of ``summary.csv`` in table order; a stored metric not listed here gets a column after them."""
 
-CAPTIONS = (
-    (r"fig3_(?P<preset>[\w.-]+)_refined", "Fig. 3: ores refined by the best team against frames on {preset}, "
-                                          "every learner (mean over seeds and 95 % bootstrap band)"),
-    (r"fig3_(?P<preset>[\w.-]+)_fronts", "Fig. 3: mean Pareto fronts of normalised team fitness on {preset}"),
-    (r"fig4_(?P<preset>[\w.-]+)_refined", "Fig. 4: ores refined on {preset}, MOI-IM's four sampling strategies "
-                                          "and the baselines"),
-    (r"fig5_composition", "Fig. 5: team composition by sampling strategy"),
-    (r"fig6_lineage", "Fig. 6: phylogenetic tree of one island's ES products (node size: descendants; colour: "
-                      "mean scalarised fitness)"),
-)
-"""Captions of the known figure names (the file name's stem matched in full); any other PNG is captioned by its
-file name."""
-
-
 @dataclass(frozen=True)
 class Cell:
     mean: float
@@ -142,16 +129,6 @@ class Figure:
     data: bytes
     width: int
     height: int
-
-
-def caption(name: str) -> str:
-    """The caption of figure file ``name`` (e.g. ``fig3_c3_refined.png``)."""
-    stem = Path(name).stem
-    for pattern, text in CAPTIONS:
-        match = re.fullmatch(pattern, stem)
-        if match:
-            return text.format(**match.groupdict())
-    return name
 
 
 def _finite(x: float) -> bool:
@@ -258,7 +235,7 @@ def load_figures(directory: Path) -> list[Figure]:
         if data[:8] != b"\x89PNG\r\n\x1a\n" or data[12:16] != b"IHDR":
             raise ValueError(f"{path} is not a PNG file")
         width, height = struct.unpack(">II", data[16:24])
-        figures.append(Figure(path.name, caption(path.name), data, width, height))
+        figures.append(Figure(path.name, figure_caption(path.name), data, width, height))
     return figures
 
 

@@ -8,6 +8,7 @@ group of runs, the mean and 95 % bootstrap interval of their curves, as the pape
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -15,8 +16,8 @@ import matplotlib
 
 matplotlib.use("Agg")  # figures are files; no display is needed or wanted
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 import moocore  # noqa: E402
+import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from leaderboard.metrics import bootstrap_ci  # noqa: E402
@@ -128,7 +129,18 @@ PAPER_FIGURES = {
     "fig5_composition.png": "Fig. 5: final team composition mu by sampling strategy, mean over seeds",
     "fig6_lineage.png": "Fig. 6: one island's NS-ES lineage (node size: descendants; colour: scalarised fitness)",
 }
-"""File name -> caption of every figure :func:`paper_figures` may write."""
+"""File name -> caption of the paper's figures :func:`paper_figures` writes."""
+
+
+def figure_caption(name: str) -> str:
+    """The caption of a figure :func:`paper_figures` writes (``<preset>_refined.png`` for other presets); any
+    other file is captioned by its name."""
+    other_preset = re.fullmatch(r"(?P<preset>[\w.-]+)_refined\.png", name)
+    if name in PAPER_FIGURES:
+        return PAPER_FIGURES[name]
+    if other_preset:
+        return f"{other_preset['preset']}: ores refined by the best team against frames, mean and 95 % band"
+    return name
 
 
 def _label(learner: str, seeds: int) -> str:

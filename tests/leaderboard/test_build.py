@@ -15,6 +15,7 @@ import pytest  # noqa: E402
 
 from leaderboard import browser  # noqa: E402
 from leaderboard.build import build, main  # noqa: E402
+from leaderboard.figures import figure_caption  # noqa: E402
 
 METRICS = ("frames", "best_refined_0.5M", "best_refined_1.0M", "best_refined_1.5M", "best_refined_end",
            "hypervolume", "expected_utility", "cardinality", "action_variance")
@@ -144,7 +145,7 @@ def test_markdown_tables_match_the_csv(built):
     for name in FIGURES:  # embedded with paths relative to the Markdown file, that exist
         (path,) = re.findall(rf"!\[[^\]]*\]\(([^)]*{re.escape(name)})\)", text)
         assert not path.startswith("/") and (markdown.parent / path).is_file()
-    assert "Fig. 3: ores refined by the best team against frames on c3" in text
+    assert figure_caption("fig3_c3_refined.png") in text and figure_caption("fig3_c3_refined.png").startswith("Fig. 3")
     assert "*zz\\_extra.png*" in text  # an unknown figure is captioned by its file name
 
 
