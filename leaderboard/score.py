@@ -9,7 +9,8 @@
   ``cardinality`` of the final front (``pareto_front.csv``, normalised ``Phi``);
 * ``action_variance_<class>``: expected action variance of the class's distinct policies in the final front's
   teams (``pareto_teams.pt``, loaded weights-only) on the preset's stored benchmark states of the run's layout
-  (``leaderboard.states``); empty where the front holds fewer than two policies of the class; ``action_variance``
+  (``leaderboard.states``); empty where the front holds fewer than two policies of the class (or a submitted run
+  has no ``pareto_teams.pt``); ``action_variance``
   is their mean. [A: SPEC 5 compares "the policies of that class in the learner's final population"; the
   front's teams are the part of the population every learner stores, in one format.]
 
@@ -112,8 +113,11 @@ def score_run(run_dir: str | Path, learner: str, source: str = "sweep", states_r
         row[f"best_refined_{label}"] = best_refined_within(metrics, budget)
     row["best_refined_end"] = float(metrics["best_refined_fraction"].max())
     row.update(front_scores(front[["phi0_norm", "phi1_norm"]].to_numpy()))
-    teams = load_checkpoint(run_dir / "pareto_teams.pt")
-    row.update(action_variances(teams, load_states(preset, seed, states_root)))
+    teams_path = run_dir / "pareto_teams.pt"  # optional in a submission (leaderboard.validate)
+    if teams_path.exists():
+        row.update(action_variances(load_checkpoint(teams_path), load_states(preset, seed, states_root)))
+    else:
+        row.update(dict.fromkeys(ACTION_VARIANCE_COLUMNS, math.nan))
     row.update(env_version=env_version(preset), source=source, run=str(run_dir))
     return row
 
