@@ -29,13 +29,13 @@ import numpy as np
 import torch
 
 from mining_env.config import CLASS_NAMES, MiningConfig
+from mining_env.engine import Rollout
 from moiim.archives import EliteArchive, NoveltyArchive
 from moiim.autoencoder import BehaviourAutoencoder
 from moiim.buffers import TrajectoryBuffer
 from moiim.config import TrainConfig
 from moiim.ddpg import DDPGLearner
 from moiim.diagnostics import PROBE_STATES, action_change
-from mining_env.engine import Rollout
 from moiim.evaluation import TeamEvaluator
 from moiim.mainland import mutate
 from moiim.novelty_es import draw_noise, es_step, knn_novelty, perturbed
