@@ -17,9 +17,13 @@ float32 engine, two ways on the same cases:
   (<= 50 * 3.8e-6 ~ 2e-4 per coordinate), so observations agree to ``atol = 2e-3`` (8 / d^2 * 2e-4 at d = 1);
   measured on these cases: at most 1.4e-4, and ``Phi`` to 5e-6.
 
-Stages and truncation must be equal in both: a work or radius decision flips only when a distance lies within
-~1e-4 of a radius, which these fixed seeds do not produce (a float32 engine can, rarely, take another discrete
-branch there; that is the nature of float32, and why parity is stated in float64).
+Stages and truncation must be equal in the re-synchronised engine. A radius decision flips only when a distance
+lies within the position error of a radius, so the free-running engine may, rarely, take another discrete branch
+there: that is the nature of float32, and why parity is stated in float64. Each stage that differs there must be
+such a case (an agent of a class involved within ``F32_FREE_RADIUS_MARGIN`` of the ore's radius in the
+reference), is counted, and the engine is re-synchronised so that one flip does not cascade; the count stays
+within ``MAX_FREE_FLIPS`` per chunk (one in these 240 cases with numpy 2.4.6 and pymunk 7.4.0; none with the
+releases before).
 
 Random actions alone almost never advance a stage, so the actions are biased: every class drifts towards the
 first ore (in a per-episode order) at its own stage and works most of the time; coupling is drawn in 1..4 and
@@ -43,6 +47,9 @@ N_OPTION_SETS, N_LAYOUTS, N_CHUNKS = 24, 10, 4
 F64_TOL = 1e-9
 F32_OBS_ATOL, F32_RTOL, F32_ATOL = 2e-4, 1e-5, 1e-4
 F32_FREE_OBS_ATOL = 2e-3
+F32_FREE_RADIUS_MARGIN = 1e-3
+"""Above the free-running position error (<= 2e-4 per coordinate, see above) by a factor of 3.5."""
+MAX_FREE_FLIPS = 3
 
 
 def _option_sets() -> list:
@@ -119,6 +126,14 @@ def _sync(engine32: BatchedMiningEngine, snaps: list[dict]) -> None:
     engine32.t.copy_(torch.as_tensor([x["t"] for x in snaps]))
 
 
+def _radius_margin(layout: Layout, ore: int, positions: np.ndarray, stage: int) -> float:
+    """How near the decision "this agent is within the ore's radius" came to going the other way, for the agents
+    of the classes that work at the ore's stages around ``stage``: the smallest ``| |p - o| - r |``."""
+    classes = np.isin(layout.agent_classes, [max(stage - 1, 0), min(stage, 2)])
+    distances = np.linalg.norm(positions[classes] - layout.ore_positions[ore], axis=1)
+    return float(np.abs(distances - layout.ore_radii[ore]).min()) if classes.any() else np.inf
+
+
 def _check(name: str, got: torch.Tensor, want: np.ndarray, atol: float, rtol: float = 0.0) -> None:
     got = got.double().cpu().numpy()
     np.testing.assert_allclose(got, want, rtol=rtol, atol=atol, err_msg=name)
@@ -166,7 +181,14 @@ def _play(config, layouts, device: str, stats: dict, rng: np.random.Generator) -
 
         obs_free = free32.step(step_actions)[0]
         _check("free-running float32 observations", obs_free, want["observations"], F32_FREE_OBS_ATOL, F32_RTOL)
-        np.testing.assert_array_equal(free32.stages.cpu().numpy(), want["stages"])
+        flips = np.argwhere(free32.stages.cpu().numpy() != want["stages"])
+        for b, k in flips:
+            margin = _radius_margin(layouts[b], k, want["positions"][b], want["stages"][b, k])
+            assert margin < F32_FREE_RADIUS_MARGIN, (f"free-running float32 stage of ore {k} in episode {b} "
+                                                     f"differs {margin:.2e} away from any radius decision")
+        if len(flips):
+            stats["free_flips"] += len(flips)
+            _sync(free32, snaps)
     _check("free-running float32 team_fitness", free32.team_fitness, want["team_fitness"], F32_ATOL, F32_RTOL)
     _check("free-running float32 class_credits", free32.class_credits, want["class_credits"], F32_ATOL, F32_RTOL)
     final = want["stages"]
@@ -182,7 +204,7 @@ def _play(config, layouts, device: str, stats: dict, rng: np.random.Generator) -
 def _run_chunk(chunk: int, device: str) -> dict:
     """Option sets ``chunk, chunk + N_CHUNKS, ...`` (chunks let pytest-xdist share the work)."""
     stats = {"cases": 0, "advances": 0, "refined": 0, "episodes_refining": 0, "credited_classes": set(),
-             "options": set()}
+             "options": set(), "free_flips": 0}
     for i, config in enumerate(_option_sets()):
         if i % N_CHUNKS == chunk:
             rng = np.random.default_rng(1000 + i)
@@ -193,6 +215,7 @@ def _run_chunk(chunk: int, device: str) -> dict:
     assert stats["refined"] >= 25, stats
     assert stats["episodes_refining"] >= 10, stats
     assert stats["advances"] >= 250, stats
+    assert stats["free_flips"] <= MAX_FREE_FLIPS, stats
     return stats
 
 
