@@ -22,8 +22,8 @@ lies within the position error of a radius, so the free-running engine may, rare
 there: that is the nature of float32, and why parity is stated in float64. Each stage that differs there must be
 such a case (an agent of a class involved within ``F32_FREE_RADIUS_MARGIN`` of the ore's radius in the
 reference), is counted, and the engine is re-synchronised so that one flip does not cascade; the count stays
-within ``MAX_FREE_FLIPS`` per chunk (one in these 240 cases with numpy 2.4.6 and pymunk 7.4.0; none with the
-releases before).
+within ``MAX_FREE_FLIPS`` per chunk (one in these 240 cases, 4e-6 from the radius, on an install of numpy 2.4.6
+and pymunk 7.4.0; none on the installs before it).
 
 Random actions alone almost never advance a stage, so the actions are biased: every class drifts towards the
 first ore (in a per-episode order) at its own stage and works most of the time; coupling is drawn in 1..4 and
