@@ -135,9 +135,12 @@ PAPER_FIGURES = {
 def figure_caption(name: str) -> str:
     """The caption of a figure :func:`paper_figures` writes (``<preset>_refined.png`` for other presets); any
     other file is captioned by its name."""
+    longer = re.fullmatch(r"(?P<preset>[\w.-]+)_longer_runs_refined\.png", name)
     other_preset = re.fullmatch(r"(?P<preset>[\w.-]+)_refined\.png", name)
     if name in PAPER_FIGURES:
         return PAPER_FIGURES[name]
+    if longer:
+        return f"{longer['preset']}: the runs that go on past the main budget, refined fraction against frames"
     if other_preset:
         return f"{other_preset['preset']}: ores refined by the best team against frames, mean and 95 % band"
     return name
@@ -262,12 +265,17 @@ def paper_figures(results_dir: str | os.PathLike) -> list[Path]:
     lineage = pd.read_csv(lineage_path) if lineage_path.exists() else pd.DataFrame(columns=["learner"])
     references = runs[runs["source"] == "reference"]
     written = []
+    longer = curves["learner"].str.contains("@")  # runs past the main budget (score --label): a figure of their own
     for preset in sorted(set(curves["preset"])):
         figure = {"c3": "fig3_c3", "c4": "fig4_c4"}.get(preset, preset)  # other presets: e.g. ladder rungs
-        written.append(plot_curves(curves[curves["preset"] == preset], references[references["preset"] == preset],
-                                   f"{preset}: best team's refined fraction", out / f"{figure}_refined.png"))
-    if (fronts["preset"] == "c3").any():
-        written.append(plot_fronts(fronts[fronts["preset"] == "c3"], "c3: final fronts", out / "fig3_c3_fronts.png"))
+        for part, name in ((~longer, f"{figure}_refined.png"), (longer, f"{preset}_longer_runs_refined.png")):
+            shown = curves[part & (curves["preset"] == preset)]
+            if len(shown):
+                written.append(plot_curves(shown, references[references["preset"] == preset],
+                                           f"{preset}: best team's refined fraction", out / name))
+    main_fronts = fronts[(fronts["preset"] == "c3") & ~fronts["learner"].str.contains("@")]
+    if len(main_fronts):
+        written.append(plot_fronts(main_fronts, "c3: final fronts", out / "fig3_c3_fronts.png"))
     moiim = curves[curves["learner"].str.startswith("moiim")]
     if "mu_rover" in curves and len(moiim.dropna(subset=["mu_rover"])):
         written.append(plot_composition(moiim, out / "fig5_composition.png"))
