@@ -51,7 +51,8 @@ def test_paper_figures_from_stored_results(tmp_path):
     curves = pd.concat([pd.DataFrame({"preset": preset, "learner": learner, "seed": seed, "frames": frames,
                                       "best_refined": np.linspace(0, 0.1 * (seed + 1), len(frames)),
                                       "mu_rover": 0.5, "mu_excavator": 0.25, "mu_refiner": 0.25})
-                        for preset in ("c3", "c4") for learner in ("moiim", "nsga2") for seed in (0, 1)])
+                        for preset in ("c3", "c4") for learner in ("moiim", "nsga2", "nsga2@3M") for seed in (0, 1)
+                        if preset == "c3" or "@" not in learner])
     fronts = pd.DataFrame({"preset": "c3", "learner": ["moiim"] * 3 + ["nsga2"] * 2, "seed": [0, 0, 1, 0, 1],
                            "phi0_norm": [0.9, 0.2, 0.5, 0.3, 0.1], "phi1_norm": [0.1, 0.8, 0.5, 0.3, 0.2]})
     runs = pd.DataFrame({"preset": ["c3", "c4"], "learner": "planner", "seed": 0, "best_refined_end": 1.0,
@@ -62,7 +63,7 @@ def test_paper_figures_from_stored_results(tmp_path):
     for name, table in (("curves", curves), ("fronts", fronts), ("runs", runs), ("lineage", lineage)):
         table.to_csv(tmp_path / f"{name}.csv", index=False)
     written = paper_figures(tmp_path)
-    assert sorted(p.name for p in written) == sorted(PAPER_FIGURES)
+    assert sorted(p.name for p in written) == sorted([*PAPER_FIGURES, "c3_longer_runs_refined.png"])
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in written)
 
 
