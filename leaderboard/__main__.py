@@ -50,17 +50,36 @@ def _figures(args: argparse.Namespace) -> int:
 
 
 def _submit(args: argparse.Namespace) -> int:
-    from leaderboard.score import score_runs, write_results
-    from leaderboard.validate import SubmissionError, validate_run
+    import pandas as pd
 
+    from leaderboard.score import BUDGETS, KEY, score_runs, write_results
+    from leaderboard.sweep import MOIIM_LEARNERS
+    from leaderboard.validate import MOIIM, SubmissionError, validate_run
+
+    budget = None if args.label else max(BUDGETS.values())  # a longer run enters only under a label of its own
     try:
-        validated = [validate_run(run_dir) for run_dir in args.run_dirs]
+        validated = [validate_run(run_dir, budget) for run_dir in args.run_dirs]
     except SubmissionError as error:
         print(f"submission refused: {error}", file=sys.stderr)
         return 2
-    runs = [(run.path, args.learner or run.learner) for run in validated]
-    stored = write_results(score_runs(runs, source="submitted"), args.results)
-    print(f"{args.results}: added {len(runs)} runs; {len(stored.runs)} rows stored")
+    by_sampling = {sampling: name for name, sampling in MOIIM_LEARNERS.items()}
+    runs = []
+    for run in validated:
+        name = args.learner or (by_sampling[run.config["sampling"]] if run.learner == MOIIM else run.learner)
+        runs.append((run.path, f"{name}@{args.label}" if args.label else name))
+    stored = args.results / "runs.csv"
+    if stored.exists():
+        keys = pd.DataFrame([(run.env_preset, name, run.seed) for run, (_, name) in zip(validated, runs)],
+                            columns=KEY)
+        taken = pd.read_csv(stored, dtype={"learner": str}).merge(keys, on=KEY)
+        taken = taken[taken["source"] != "submitted"]
+        if len(taken):
+            print(f"submission refused: {', '.join(map(str, taken[KEY].itertuples(index=False, name=None)))} "
+                  "(preset, learner, seed) already hold the leaderboard's own runs; submit under another --learner",
+                  file=sys.stderr)
+            return 2
+    stored_scores = write_results(score_runs(runs, source="submitted"), args.results)
+    print(f"{args.results}: added {len(runs)} runs; {len(stored_scores.runs)} rows stored")
     return 0
 
 
@@ -105,7 +124,9 @@ def main(argv: list[str] | None = None) -> int:
 
     submit = commands.add_parser("submit", help="validate outside run directories and add them to the results")
     submit.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
-    submit.add_argument("--learner", help="the name on the leaderboard (default: the run's algorithm)")
+    submit.add_argument("--learner", help="the name on the leaderboard (default: the run's algorithm, or the "
+                        "moiim learner of its sampling strategy)")
+    submit.add_argument("--label", help="runs past the 1.5 M-frame budget enter as LEARNER@LABEL, e.g. 7M")
     submit.add_argument("--results", **results)
     submit.set_defaults(handler=_submit)
 

@@ -52,7 +52,7 @@ from leaderboard.score import REFINED_COLUMNS, SUMMARY_COLUMNS
 from moiim.storage import write_bytes_atomic
 
 KINDS = ("learner", "reference")
-BUDGETS = REFINED_COLUMNS[:-1]
+BUDGET_COLUMNS = REFINED_COLUMNS[:-1]
 """The fixed frame budgets of the refined fraction, smallest first (``best_refined_end`` is the last column)."""
 
 ROLES = {"planner": "ceiling", "greedy-reactive": "no learning", "random-search": "floor"}
@@ -196,7 +196,7 @@ def columns_of(summary: pd.DataFrame) -> list[Column]:
 def sort_metric(rows: Sequence[Row]) -> str:
     """The largest budget at which every learner row has a mean (``best_refined_end`` if there is none)."""
     learners = [r for r in rows if r.kind == "learner"] or list(rows)
-    for metric in reversed(BUDGETS):
+    for metric in reversed(BUDGET_COLUMNS):
         if learners and all(metric in r.cells and _finite(r.cells[metric].mean) for r in learners):
             return metric
     return "best_refined_end"
@@ -251,7 +251,7 @@ def _cell_text(column: Column, cell: Cell | None, seeds: int) -> str:
 
 
 def _sort_note(table: Table) -> str:
-    if table.sort_metric in BUDGETS:
+    if table.sort_metric in BUDGET_COLUMNS:
         budget = table.sort_metric.removeprefix("best_refined_").replace("M", " M")
         how = f"the best refined fraction at {budget} frames, the largest budget every learner reached"
     else:

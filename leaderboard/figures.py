@@ -20,7 +20,7 @@ import moocore  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from leaderboard.metrics import bootstrap_ci  # noqa: E402
+from leaderboard.metrics import bootstrap_ci, running_best  # noqa: E402
 from moiim.storage import write_bytes_atomic  # noqa: E402
 
 
@@ -91,14 +91,6 @@ def _island_axes(axes: Sequence[plt.Axes], metrics: pd.DataFrame, islands: pd.Da
     change.set_ylabel("mean |action change| from the parent")
     change.legend(fontsize="x-small", ncol=2)
     change.grid(alpha=0.3)
-
-
-def running_best(metrics: pd.DataFrame, frames: np.ndarray) -> np.ndarray:
-    """The best refined fraction seen up to each of ``frames`` (0 before the first generation) of one run's
-    ``metrics.csv``: the curve the paper's figures 3 and 4 plot, held constant between generations."""
-    best = np.maximum.accumulate(metrics["best_refined_fraction"].to_numpy())
-    idx = np.searchsorted(metrics["frames"].to_numpy(), frames, side="right") - 1
-    return np.where(idx >= 0, best[np.clip(idx, 0, None)], 0.0)
 
 
 def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.PathLike,
@@ -223,32 +215,42 @@ def plot_lineage(lineage: pd.DataFrame, path: Path) -> Path:
     children: dict[int, list[int]] = {}
     for node, parent in zip(lineage["id"], lineage["parent"]):
         children.setdefault(int(parent), []).append(int(node))
+    # Leaves take the next row in depth-first order, a parent sits at its children's mean: a post-order walk with
+    # a stack (chains of ES products grown from ES products run hundreds deep in long runs).
     rows: dict[int, float] = {}
-
-    def place(node: int) -> float:  # leaves take the next row; a parent sits at its children's mean
+    leaves = 0
+    stack = [(root, False) for root in reversed(children.get(-1, []))]
+    while stack:
+        node, expanded = stack.pop()
         kids = children.get(node, [])
-        rows[node] = float(np.mean([place(k) for k in kids])) if kids else float(len(rows))
-        return rows[node]
-
-    for root in children.get(-1, []):
-        place(root)
+        if not kids:
+            rows[node], leaves = float(leaves), leaves + 1
+        elif expanded:
+            rows[node] = float(np.mean([rows[k] for k in kids]))
+        else:
+            stack += [(node, True), *((k, False) for k in reversed(kids))]
     table = lineage.set_index("id")
     fig, ax = plt.subplots(figsize=(8, 5))
     for node, parent in zip(lineage["id"], lineage["parent"]):
         if parent >= 0:
             ax.plot([table.at[parent, "generation"], table.at[node, "generation"]], [rows[parent], rows[node]],
                     color="0.7", linewidth=0.6, zorder=1)
-    fitness = table.loc[list(rows), "fitness"].to_numpy(dtype=np.float64)
-    points = ax.scatter(table.loc[list(rows), "generation"], list(rows.values()),
-                        s=8 + 4 * table.loc[list(rows), "descendants"].to_numpy(), c=np.nan_to_num(fitness),
-                        cmap="viridis", vmin=0, vmax=max(1e-9, np.nanmax(fitness) if np.isfinite(fitness).any()
-                                                         else 1e-9), zorder=2)
+    nodes = table.loc[list(rows)]
+    fitness = nodes["fitness"].to_numpy(dtype=np.float64)
+    played = np.isfinite(fitness)
+    size = 8 + 4 * nodes["descendants"].to_numpy()
+    y = np.array(list(rows.values()))
+    ax.scatter(nodes["generation"][~played], y[~played], s=size[~played], color="0.75", zorder=2,
+               label="never played in a team")
+    points = ax.scatter(nodes["generation"][played], y[played], s=size[played], c=fitness[played], cmap="viridis",
+                        vmin=0, vmax=max(1e-9, fitness[played].max(initial=0.0)), zorder=2)
     fig.colorbar(points, ax=ax, label="mean scalarised fitness of its teams")
     key = lineage.iloc[0]
     ax.set_title(f"{key['preset']} {key['learner']} seed {key['seed']}: island {key['island']}'s NS-ES lineage "
                  f"({(lineage['origin'] == 'es').sum()} products)", fontsize="medium")
     ax.set_xlabel("generation")
     ax.set_yticks([])
+    ax.legend(fontsize="x-small", loc="lower right")
     return _save(fig, path)
 
 

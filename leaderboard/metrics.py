@@ -6,8 +6,9 @@ are maximised and lie in ``[0, 1]^2``. Non-dominated filtering and hypervolume c
 
 from __future__ import annotations
 
-import numpy as np
 import moocore
+import numpy as np
+import pandas as pd
 
 HV_REFERENCE = (-0.1, -0.1)
 """Reference point of the hypervolume of normalised Phi (SPEC 5) [A]: 10 % beyond the worst value of each
@@ -95,3 +96,11 @@ def bootstrap_ci(values: np.ndarray, confidence: float = 0.95, n_resamples: int 
     tail = (1.0 - confidence) / 2.0
     low, high = np.quantile(means, [tail, 1.0 - tail], axis=0)
     return mean, low, high
+
+
+def running_best(metrics: pd.DataFrame, frames: np.ndarray) -> np.ndarray:
+    """The best refined fraction seen up to each of ``frames`` (0 before the first generation) of one run's
+    ``metrics.csv``: the curve the paper's figures 3 and 4 plot, held constant between generations."""
+    best = np.maximum.accumulate(metrics["best_refined_fraction"].to_numpy())
+    idx = np.searchsorted(metrics["frames"].to_numpy(), frames, side="right") - 1
+    return np.where(idx >= 0, best[np.clip(idx, 0, None)], 0.0)

@@ -32,8 +32,11 @@ import numpy as np
 import pandas as pd
 import torch
 
-from leaderboard.metrics import bootstrap_ci, cardinality, expected_action_variance, expected_utility, hypervolume
+from baselines.run import MU_COLUMNS
+from leaderboard.metrics import (bootstrap_ci, cardinality, expected_action_variance, expected_utility, hypervolume,
+                                 running_best)
 from leaderboard.states import STATES_DIR, load_states
+from leaderboard.sweep import DONE
 from mining_env import ENV_IDS
 from mining_env.config import CLASS_NAMES, fitness_bounds, layout_for_seed, make_config, normalise_fitness
 from moiim.policy import PolicyStack
@@ -45,7 +48,8 @@ REFINED_COLUMNS = tuple(f"best_refined_{label}" for label in (*BUDGETS, "end"))
 ACTION_VARIANCE_COLUMNS = (*(f"action_variance_{name}" for name in CLASS_NAMES), "action_variance")
 RUN_COLUMNS = ("preset", "learner", "seed", "frames", "wall_seconds", *REFINED_COLUMNS, "hypervolume",
                "expected_utility", "cardinality", *ACTION_VARIANCE_COLUMNS, "env_version", "source", "run")
-SUMMARY_METRICS = (*REFINED_COLUMNS, "frames", "hypervolume", "expected_utility", "cardinality", "action_variance")
+SUMMARY_METRICS = (*REFINED_COLUMNS, "frames", "hypervolume", "expected_utility", "cardinality",
+                   *ACTION_VARIANCE_COLUMNS)
 SUMMARY_COLUMNS = ("preset", "learner", "kind", "n_seeds", "metric", "mean", "low", "high")
 REFERENCES = ("planner", "greedy-reactive")
 RESULTS_DIR = Path(__file__).parent / "results"
@@ -56,12 +60,11 @@ def env_version(preset: str) -> str:
 
 
 def best_refined_within(metrics: pd.DataFrame, budget: float) -> float:
-    """The best refined fraction of the rows with ``frames <= budget``; NaN if the run stopped before it."""
-    frames = metrics["frames"].to_numpy()
-    if frames[-1] < budget:
+    """The running best refined fraction at ``budget`` frames (``leaderboard.metrics.running_best``: the rows with
+    ``frames <= budget``); NaN if the run stopped before it."""
+    if metrics["frames"].iloc[-1] < budget:
         return math.nan
-    within = metrics["best_refined_fraction"].to_numpy()[frames <= budget]
-    return float(within.max()) if len(within) else 0.0
+    return float(running_best(metrics, np.array([budget]))[0])
 
 
 def front_scores(points: np.ndarray) -> dict[str, float]:
@@ -72,19 +75,14 @@ def front_scores(points: np.ndarray) -> dict[str, float]:
 
 def action_variances(teams: dict, states: np.ndarray) -> dict[str, float]:
     """:data:`ACTION_VARIANCE_COLUMNS` of the front's teams (``pareto_teams.pt``: ``classes (n, S)``,
-    ``vectors (n, S, D)``, and MOI-IM's registry ``ids (n, S)``, by which a policy in several teams counts once)."""
+    ``vectors (n, S, D)``): each distinct weight vector of a class is one policy, however many slots it plays (MOI-IM's
+    registry ``ids`` are not read: equal weights are one policy whoever stored them)."""
     classes = teams["classes"].numpy().reshape(-1)
     vectors = teams["vectors"].reshape(len(classes), -1).to(torch.float32)
-    keys = teams["ids"].numpy().reshape(-1) if "ids" in teams else None
     obs = torch.from_numpy(np.asarray(states, dtype=np.float32))
     row = {}
     for c, name in enumerate(CLASS_NAMES):
-        members = np.flatnonzero(classes == c)
-        if keys is not None:
-            _, first = np.unique(keys[members], return_index=True)
-            policies = vectors[members[np.sort(first)]]
-        else:
-            policies = torch.unique(vectors[members], dim=0) if len(members) else vectors[members]
+        policies = torch.unique(vectors[classes == c], dim=0)
         if len(policies) < 2:
             row[f"action_variance_{name}"] = math.nan
             continue
@@ -143,11 +141,23 @@ def reference_row(reference: str, preset: str, seed: int) -> dict:
     return row
 
 
+def is_finished(run_dir: str | Path) -> bool:
+    """Whether the run's final outputs belong to its metrics: ``pareto_front.csv`` is written at the end of a
+    run, after the last ``metrics.csv``, so a run being extended (or killed while it was) has an older front; and a
+    run the sweep finished says how many frames it played (``sweep.json``)."""
+    run_dir = Path(run_dir)
+    front, metrics, done = run_dir / "pareto_front.csv", run_dir / "metrics.csv", run_dir / DONE
+    if not (front.exists() and metrics.exists()) or front.stat().st_mtime_ns < metrics.stat().st_mtime_ns:
+        return False
+    played = int(pd.read_csv(metrics, usecols=["frames"])["frames"].iloc[-1])
+    return not done.exists() or json.loads(done.read_text())["frames"] == played
+
+
 def sweep_runs(root: str | Path) -> list[tuple[Path, str]]:
-    """``(run directory, learner)`` of every finished run under a sweep's ``ROOT/<preset>/<learner>/seed<k>``
-    (finished: its ``pareto_front.csv`` is written)."""
+    """``(run directory, learner)`` of every finished run (:func:`is_finished`) under a sweep's
+    ``ROOT/<preset>/<learner>/seed<k>``."""
     return [(front.parent, front.parent.parent.name)
-            for front in sorted(Path(root).glob("*/*/seed*/pareto_front.csv"))]
+            for front in sorted(Path(root).glob("*/*/seed*/pareto_front.csv")) if is_finished(front.parent)]
 
 
 CURVE_STEP = 25_000
@@ -156,16 +166,14 @@ KEY = ["preset", "learner", "seed"]
 
 
 def curve_rows(metrics: pd.DataFrame, key: dict) -> pd.DataFrame:
-    """``curves.csv`` rows of one run: the running best refined fraction (``leaderboard.figures.running_best``)
-    and, where the learner has one, ``mu``, every :data:`CURVE_STEP` frames up to the run's end."""
-    from leaderboard.figures import running_best
-
-    grid = np.arange(0, int(metrics["frames"].iloc[-1]) + 1, CURVE_STEP)
+    """``curves.csv`` rows of one run: the running best refined fraction (``leaderboard.metrics.running_best``)
+    and, where the learner has one, ``mu``, every :data:`CURVE_STEP` frames and at the run's end."""
+    end = int(metrics["frames"].iloc[-1])
+    grid = np.unique(np.append(np.arange(0, end + 1, CURVE_STEP), end))  # the run's last row included
     rows = pd.DataFrame({**key, "frames": grid, "best_refined": running_best(metrics, grid)})
-    mu_columns = [f"mu_{name}" for name in CLASS_NAMES]
-    if set(mu_columns) <= set(metrics.columns):
+    if set(MU_COLUMNS) <= set(metrics.columns):  # before the first row: its mu, the one the run started from
         idx = np.clip(np.searchsorted(metrics["frames"].to_numpy(), grid, side="right") - 1, 0, None)
-        for column in mu_columns:
+        for column in MU_COLUMNS:
             rows[column] = metrics[column].to_numpy()[idx]
     return rows
 
@@ -214,7 +222,7 @@ def score_runs(runs: Iterable[tuple[Path, str]], source: str = "sweep", referenc
         fronts.append(pd.DataFrame({**key, **front}))
         lineage_path = Path(run_dir) / "lineage.csv"
         if lineage_path.exists():
-            lineage = pd.read_csv(lineage_path)
+            lineage = pd.read_csv(lineage_path, dtype={"parents": str})
             if (lineage["origin"] == "es").any():
                 config = make_config(row["preset"], layout_seed=row["seed"])
                 layout = layout_for_seed(config)
@@ -245,13 +253,14 @@ def summarise(runs: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
 
 
-def merge(stored: pd.DataFrame, new: pd.DataFrame) -> pd.DataFrame:
-    """``stored`` with ``new``'s runs added: a run of ``new`` replaces every stored row of the same preset,
-    learner and seed; sorted by them (stable, so a run's rows keep their order)."""
+def merge(stored: pd.DataFrame, new: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
+    """``stored`` with ``new``'s rows added: every stored row of a run in ``runs`` (its preset, learner and seed)
+    is replaced by ``new``'s rows of it, none if it has none; sorted by the key (stable: a run's rows keep their
+    order)."""
     if stored.empty:
         both = new
     else:
-        replaced = stored.set_index(KEY).index.isin(new.set_index(KEY).index)
+        replaced = stored.set_index(KEY).index.isin(runs.set_index(KEY).index)
         both = pd.concat([stored[~replaced], new], ignore_index=True)
     return both.sort_values(KEY, kind="stable").reset_index(drop=True)
 
@@ -259,11 +268,15 @@ def merge(stored: pd.DataFrame, new: pd.DataFrame) -> pd.DataFrame:
 def write_results(scores: Scores, results_dir: str | Path = RESULTS_DIR) -> Scores:
     """Merge ``scores`` into the CSVs of ``results_dir`` and rewrite ``summary.csv``; returns what is stored."""
     results_dir = Path(results_dir)
+    repeated = scores.runs[scores.runs.duplicated(KEY, keep=False)]
+    if len(repeated):
+        raise ValueError(f"two runs scored with the same preset, learner and seed: "
+                         f"{repeated[KEY + ['run']].to_dict('records')}; give them different learner names")
     merged = {}
     for name in Scores.FILES:
         path = results_dir / f"{name}.csv"
-        stored = pd.read_csv(path) if path.exists() else pd.DataFrame(columns=KEY)
-        merged[name] = merge(stored, getattr(scores, name))
+        stored = pd.read_csv(path, dtype={"learner": str}) if path.exists() else pd.DataFrame(columns=KEY)
+        merged[name] = merge(stored, getattr(scores, name), scores.runs)
         write_csv_atomic(path, merged[name])
     stored = Scores(**merged)
     write_csv_atomic(results_dir / "summary.csv", summarise(stored.runs))

@@ -9,11 +9,15 @@ others, and extends finished runs asked for more frames (``--frames`` is a run-c
 
 Executors:
 
-* local (default): ``concurrent.futures.ProcessPoolExecutor`` with ``--workers N`` processes (``spawn``, so
-  that no torch state is shared between runs);
-* Ray (``--ray auto`` or ``--ray ADDRESS``, the ``ray`` extra): one task per run, ``num_cpus=1``, retried by
-  Ray when its worker dies (``max_retries``), and the retry resumes from the run's checkpoint, so that a lost
-  worker costs at most the work since that checkpoint.
+* local (default): ``concurrent.futures.ProcessPoolExecutor`` with ``--workers N`` processes, a fresh
+  (``spawn``) process per run, so that no torch or numpy state passes from one run to the next;
+* Ray (``--ray auto`` or ``--ray ADDRESS``, the ``ray`` extra): one task per run, ``num_cpus=1``, a fresh worker
+  per task (``max_calls=1``), retried by Ray when its worker dies (``max_retries``), and the retry resumes from
+  the run's checkpoint, so that a lost worker costs at most the work since that checkpoint. ``ROOT`` must be on a
+  file system every node sees at the same path (the sweep passes it as an absolute path).
+
+A run that raises is reported as ``failed`` and the sweep goes on with the others; it raises once they are done,
+naming every failed run.
 
 Learners: ``moiim`` (MOI-IM's ``paper-<preset>``, biased sampling), ``moiim-uniform``, ``moiim-uniform-pf`` and
 ``moiim-chebyshev`` (the same with the paper's other sampling strategies, fig. 4), and every ``ALGO`` of
@@ -138,7 +142,7 @@ def sweep(specs: Sequence[RunSpec], root: str | Path, workers: int = 1, ray_addr
     """Run every spec not done yet, ``workers`` at a time locally, or as Ray tasks on ``ray_address``
     (``"auto"``: the cluster this machine belongs to; ``"local"``: start one here). Returns ``run_one``'s
     results in the order of ``specs``."""
-    root = str(root)
+    root = str(Path(root).resolve())  # the same directory in every worker process, local or on a Ray node
     if workers < 1:
         raise ValueError(f"workers={workers!r} is invalid; expected an integer >= 1")
     todo = [spec for spec in specs if not is_done(spec, root)]
@@ -153,17 +157,32 @@ def sweep(specs: Sequence[RunSpec], root: str | Path, workers: int = 1, ray_addr
         bar.update(spec.frames)
         bar.set_postfix_str(f"{spec.preset}/{spec.learner}/seed{spec.seed}: {result['frames']} frames")
     bar.close()
+    failed = [result for result in results.values() if result["status"] == "failed"]
+    if failed:
+        raise RuntimeError(f"{len(failed)} of {len(specs)} runs failed: " + "; ".join(
+            f"{result['run']}: {result['error']}" for result in failed))
     return [results[spec] for spec in specs]
 
 
 def _local(specs: Sequence[RunSpec], root: str, workers: int):
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context, max_tasks_per_child=1) as pool:
         pending = {pool.submit(run_one, spec, root): spec for spec in specs}
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:
-                yield pending.pop(future), future.result()
+                spec = pending.pop(future)
+                yield spec, _outcome(spec, root, future.result)
+
+
+def _outcome(spec: RunSpec, root: str, result) -> dict[str, Any]:
+    """``result()``'s value, or a ``failed`` record of what it raised."""
+    try:
+        return result()
+    except Exception as error:  # noqa: BLE001 -- one failed run must not stop the others; sweep() raises after
+        _log.error("sweep: %s failed: %r", spec.directory(root), error)
+        return {"run": str(spec.directory(root)), "status": "failed", "frames": 0, "seconds": 0.0,
+                "error": repr(error)}
 
 
 def _ray(specs: Sequence[RunSpec], root: str, address: str):
@@ -178,9 +197,10 @@ def _ray(specs: Sequence[RunSpec], root: str, address: str):
             os.environ.setdefault("RAY_worker_niceness", "0")
         ray.init(address=None if address == "local" else address, include_dashboard=False,
                  log_to_driver=False)
-    task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES, retry_exceptions=False)(run_one)
+    task = ray.remote(num_cpus=1, max_calls=1, max_retries=RAY_RETRIES, retry_exceptions=False)(run_one)
     pending = {task.remote(spec, root): spec for spec in specs}
     while pending:
         finished, _ = ray.wait(list(pending), num_returns=1)
         for ref in finished:
-            yield pending.pop(ref), ray.get(ref)
+            spec = pending.pop(ref)
+            yield spec, _outcome(spec, root, lambda: ray.get(ref))

@@ -12,7 +12,8 @@ field, column or row, and what is allowed. What it checks, in this order:
   only by ``torch.load(weights_only=True)``, which loads tensors and refuses code (``checkpoint.pt`` is not read);
 * ``config.json``: a JSON object with the current environment version (``mining_env.ENV_VERSION``: runs played
   under other rules score differently), a known learner (an ``"algorithm"`` of ``baselines.learners.ALGORITHMS``,
-  or none for MOI-IM, whose config has no such key), a known preset and a seed that is an integer >= 0; then the
+  or none for MOI-IM, whose config has no such key), a known preset played on its own rules (no
+  ``env_overrides``), and a seed that is an integer >= 0; then the
   fields are loaded through that learner's config class, whose validators report a bad value;
 * ``metrics.csv``: the columns every learner writes (``baselines.run.METRIC_COLUMNS``, and ``front_size`` for a
   baseline, whose ``baselines.run.team_metrics`` writes it; MOI-IM's has none), at least one row, every
@@ -193,6 +194,9 @@ def _read_config(path: Path) -> tuple[str, dict[str, Any], Any]:
     preset = fields.get("env_preset")
     if not (isinstance(preset, str) and preset in PRESETS):
         _fail(path, f"config.json field 'env_preset' is {preset!r}; expected one of {', '.join(sorted(PRESETS))}")
+    if fields.get("env_overrides"):
+        _fail(path, f"config.json field 'env_overrides' is {fields['env_overrides']!r}; expected {{}}: the leaderboard "
+                    "ranks runs on the presets' own rules")
     seed = fields.get("seed")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         _fail(path, f"config.json field 'seed' is {seed!r}; expected an integer >= 0")

@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from leaderboard.figures import plot_seeds, running_best
+from leaderboard.figures import plot_seeds
+from leaderboard.metrics import running_best
 from moiim.diagnostics import operator_summary
 from moiim.storage import write_csv_atomic
 

@@ -35,6 +35,16 @@ def test_submit_adds_a_valid_run_and_refuses_a_broken_one(run_dir, tmp_path, cap
     assert len(pd.read_csv(results / "runs.csv")) == len(runs)  # nothing of the broken run was added
 
 
+def test_a_submission_does_not_replace_the_leaderboards_own_runs(run_dir, tmp_path, capsys):
+    root = tmp_path / "sweep"
+    shutil.copytree(run_dir, root / "c1" / "random-search" / "seed0")
+    results = tmp_path / "results"
+    assert main(["score", str(root), "--results", str(results)]) == 0
+    assert main(["submit", str(run_dir), "--results", str(results)]) == 2  # named random-search by default
+    assert "already hold the leaderboard's own runs" in capsys.readouterr().err
+    assert main(["submit", str(run_dir), "--learner", "mine", "--results", str(results)]) == 0
+
+
 def test_score_figures_and_build_from_a_sweep_root(run_dir, tmp_path):
     root = tmp_path / "sweep"
     shutil.copytree(run_dir, root / "c1" / "random-search" / "seed0")

@@ -4,7 +4,8 @@ import matplotlib.image
 import numpy as np
 import pandas as pd
 
-from leaderboard.figures import PAPER_FIGURES, median_front, paper_figures, plot_seeds, running_best
+from leaderboard.figures import PAPER_FIGURES, median_front, paper_figures, plot_lineage, plot_seeds
+from leaderboard.metrics import running_best
 from leaderboard.score import lineage_rows
 
 
@@ -73,3 +74,12 @@ def test_median_front_is_what_half_of_the_seeds_attain():
     # Fronts {(1, 0), (0, 1)}, {(0.5, 0.5)}, {(0.2, 0.2)}: (0.5, 0) and (0, 0.5) are attained by seeds 0 and 1,
     # (0.2, 0.2) by seeds 1 and 2, and nothing beyond them by two seeds.
     np.testing.assert_allclose(median_front(fronts), [[0.0, 0.5], [0.2, 0.2], [0.5, 0.0]])
+
+
+def test_the_lineage_tree_of_a_chain_deeper_than_the_recursion_limit(tmp_path):
+    depth = 3000  # ES products grown from ES products, as in long runs
+    lineage = pd.DataFrame({"preset": "c3", "learner": "moiim", "seed": 0, "island": 1, "id": range(depth),
+                            "parent": range(-1, depth - 1), "origin": ["init"] + ["es"] * (depth - 1),
+                            "generation": range(depth), "descendants": range(depth - 1, -1, -1),
+                            "fitness": [np.nan] + [0.5] * (depth - 1)})
+    assert plot_lineage(lineage, tmp_path / "tree.png").exists()

@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 
 import numpy as np
 import pandas as pd
@@ -9,8 +10,9 @@ import pytest
 import torch
 
 from baselines.run import FRONT_COLUMNS
-from leaderboard.score import (KEY, Scores, action_variances, best_refined_within, merge, score_run, score_runs,
-                               summarise, write_results)
+from leaderboard.score import (KEY, Scores, action_variances, best_refined_within, is_finished, merge, score_run,
+                               score_runs, summarise, write_results)
+from leaderboard.sweep import DONE
 from leaderboard.states import STATES_PER_SET, generate_states, states_path
 from mining_env import ENV_IDS
 from moiim.policy import n_parameters
@@ -71,9 +73,8 @@ def test_action_variance_of_known_policies():
     assert row["action_variance_rover"] == pytest.approx(math.tanh(BIAS) ** 2, rel=1e-6)
     assert math.isnan(row["action_variance_excavator"]) and math.isnan(row["action_variance_refiner"])
     assert row["action_variance"] == pytest.approx(math.tanh(BIAS) ** 2, rel=1e-6)
-    # The same policy in two slots (by registry id, as MOI-IM stores it) is one policy: nothing to compare.
-    shared = _teams((BIAS, -BIAS)) | {"ids": torch.tensor([[3, 3, 4, 5]])}
-    assert math.isnan(action_variances(shared, np.zeros((3, 20)))["action_variance_rover"])
+    # The same weights in two slots (a policy that plays twice, or a class-shared one) are one policy.
+    assert math.isnan(action_variances(_teams((BIAS, BIAS)), np.zeros((3, 20)))["action_variance_rover"])
 
 
 def test_score_run_of_a_hand_made_run(tmp_path, states_root):
@@ -120,9 +121,27 @@ def test_write_results_replaces_a_rescored_run_and_keeps_the_others(tmp_path, st
     assert set(Scores.FILES) | {"summary"} == {p.stem for p in results.glob("*.csv")}
 
 
-def test_merge_of_nothing_stored():
-    new = pd.DataFrame({"preset": ["c3"], "learner": ["x"], "seed": [0], "v": [1.0]})
-    assert merge(pd.DataFrame(columns=KEY), new).equals(new)
+def test_a_rescored_run_replaces_its_rows_in_every_table_even_where_it_now_has_none():
+    stored = pd.DataFrame({"preset": "c3", "learner": ["x", "x", "y"], "seed": [0, 0, 0], "v": [1.0, 2.0, 3.0]})
+    runs = pd.DataFrame({"preset": ["c3"], "learner": ["x"], "seed": [0]})
+    assert merge(stored, stored.iloc[:0], runs)["v"].tolist() == [3.0]  # x's stale rows gone
+    assert merge(pd.DataFrame(columns=KEY), stored, runs).equals(stored)
+
+
+def test_two_runs_with_one_key_are_refused(tmp_path, states_root):
+    runs = [(_run(tmp_path, f"s{i}", 0, [1_500_000], [0.5], [[0.5, 0.5]], _teams((BIAS, -BIAS))), "x") for i in (0, 1)]
+    with pytest.raises(ValueError, match="same preset, learner and seed"):
+        write_results(score_runs(runs, references=False, states_root=states_root), tmp_path / "results")
+
+
+def test_a_run_is_finished_when_its_front_is_newer_than_its_metrics(tmp_path):
+    run = _run(tmp_path, "a", 0, [1_500_000], [0.5], [[0.5, 0.5]], _teams((BIAS, -BIAS)))
+    assert is_finished(run)
+    os.utime(run / "pareto_front.csv", ns=(1, 1))  # as when a resumed run has rewritten its metrics since
+    assert not is_finished(run)
+    os.utime(run / "pareto_front.csv")
+    (run / DONE).write_text(json.dumps({"frames_asked": 2_000_000, "frames": 2_000_000}))
+    assert not is_finished(run)  # the sweep says it played more than the metrics hold
 
 
 def test_benchmark_states_are_deterministic_and_half_from_the_planner():

@@ -5,6 +5,7 @@ Every comparison is of the files a run writes (``metrics.csv`` but for its wall-
 """
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -68,6 +69,14 @@ def _checkpointed_midway(run_dir: Path) -> bool:
     return (run_dir / "checkpoint.pt").exists() and _generations(run_dir) >= 5
 
 
+def _assert_resumed(before: pd.DataFrame, run_dir: Path) -> None:
+    """The rows up to the last checkpoint before the kill are the ones written then, wall time included: the rerun
+    resumed from the checkpoint instead of starting again (which would write the same frames at other times)."""
+    kept = len(before) - LONG.checkpoint_every
+    assert kept >= 3, "killed too early to tell a resume from a restart"
+    pd.testing.assert_frame_equal(pd.read_csv(run_dir / "metrics.csv").iloc[:kept], before.iloc[:kept])
+
+
 @pytest.fixture(scope="module")
 def local_sweep(tmp_path_factory):
     root = tmp_path_factory.mktemp("local")
@@ -75,14 +84,30 @@ def local_sweep(tmp_path_factory):
     return root, results
 
 
-def test_a_local_sweep_runs_every_cell_and_a_rerun_skips_them(local_sweep):
+def test_a_local_sweep_runs_every_cell_and_a_rerun_skips_them(local_sweep, tmp_path):
     root, results = local_sweep
+    root = Path(shutil.copytree(root, tmp_path / "copy"))  # extended below; the Ray test compares with the original
     specs = grid(**GRID)
     assert [r["status"] for r in results] == ["done"] * 4
     assert all(is_done(spec, root) for spec in specs)
     assert [r["status"] for r in sweep(specs, root, progress=False)] == ["skipped"] * 4
-    # A larger budget is not done: the run is extended from its checkpoint.
-    assert not is_done(RunSpec("nsga2", PRESET, 0, 6000), root)
+    # A larger budget is not done: the run is extended from its checkpoint, and the rows it had stay.
+    longer = RunSpec("nsga2", PRESET, 0, 6000)
+    assert not is_done(longer, root)
+    before = pd.read_csv(longer.directory(root) / "metrics.csv")
+    assert sweep([longer], root, progress=False)[0]["frames"] >= 6000
+    after = pd.read_csv(longer.directory(root) / "metrics.csv")
+    pd.testing.assert_frame_equal(after.iloc[:len(before)], before)
+    assert is_done(longer, root) and len(after) > len(before)
+
+
+def test_a_failed_run_is_named_after_the_others_have_finished(tmp_path):
+    good, bad = RunSpec("random-search", PRESET, 0, 3000), RunSpec("random-search", PRESET, 1, 3000)
+    bad.directory(tmp_path).mkdir(parents=True)
+    (bad.directory(tmp_path) / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(RuntimeError, match=r"1 of 2 runs failed: .*seed1"):
+        sweep([good, bad], tmp_path, workers=2, progress=False)
+    assert is_done(good, tmp_path) and not is_done(bad, tmp_path)
 
 
 def test_a_sweep_killed_midway_and_rerun_writes_the_files_of_one_never_killed(tmp_path):
@@ -99,7 +124,9 @@ def test_a_sweep_killed_midway_and_rerun_writes_the_files_of_one_never_killed(tm
         os.killpg(process.pid, signal.SIGKILL)  # the sweep and its worker process, as a lost machine would
         process.wait()
     assert not (run_dir / DONE).exists(), "the run finished before it could be killed; make LONG longer"
+    before = pd.read_csv(run_dir / "metrics.csv")
     subprocess.run([*command, str(killed)], check=True, capture_output=True)
+    _assert_resumed(before, run_dir)
     whole = tmp_path / "whole"
     sweep([LONG], whole, progress=False)
     _assert_same_runs(run_dir, LONG.directory(whole))
@@ -125,12 +152,12 @@ def test_ray_gives_the_local_scores_and_retries_a_killed_worker(local_sweep, sta
         _wait_for(lambda: _checkpointed_midway(LONG.directory(killed)))
         workers = [p for p in psutil.process_iter(["cmdline"]) if "ray::run_one" in " ".join(p.info["cmdline"] or [])]
         assert workers, "no Ray worker is running the task"
-        generations_at_kill = _generations(LONG.directory(killed))
         for worker in workers:
             worker.kill()
+        before = pd.read_csv(LONG.directory(killed) / "metrics.csv")
         thread.join(timeout=300)
-        assert finished["results"][0]["status"] == "done"
-        assert generations_at_kill < _generations(LONG.directory(killed))
+        assert not thread.is_alive() and finished["results"][0]["status"] == "done"
+        _assert_resumed(before, LONG.directory(killed))
         whole = tmp_path / "whole"
         sweep([LONG], whole, progress=False)
         _assert_same_runs(LONG.directory(killed), LONG.directory(whole))
