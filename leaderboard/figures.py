@@ -20,7 +20,7 @@ import moocore  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from leaderboard.metrics import bootstrap_ci, running_best  # noqa: E402
+from leaderboard.metrics import bootstrap_ci  # noqa: E402
 from moiim.storage import write_bytes_atomic  # noqa: E402
 
 
@@ -93,24 +93,14 @@ def _island_axes(axes: Sequence[plt.Axes], metrics: pd.DataFrame, islands: pd.Da
     change.grid(alpha=0.3)
 
 
-def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.PathLike,
-               n_points: int = 100) -> Path:
-    """One curve per group (label -> run directories): the mean and 95 % bootstrap interval over its seeds of
-    :func:`running_best`, on a common grid of frames up to the shortest run."""
-    curves = {label: [pd.read_csv(Path(d) / "metrics.csv") for d in dirs] for label, dirs in groups.items()}
-    end = min(c["frames"].iloc[-1] for runs in curves.values() for c in runs)
-    grid = np.linspace(0, end, n_points)
-    fig, ax = plt.subplots(figsize=(5.5, 4))
-    for label, runs in curves.items():
-        mean, low, high = bootstrap_ci(np.array([running_best(c, grid) for c in runs]))
-        ax.plot(grid, 100 * mean, label=f"{label} ({len(runs)} seeds)")
-        ax.fill_between(grid, 100 * low, 100 * high, alpha=0.25)
-    ax.set_xlabel("frames (environment steps)")
-    ax.set_ylabel("ores refined by the best team (%)")
-    ax.set_ylim(0, 100)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize="small")
-    return _save(fig, Path(out))
+def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.PathLike, title: str = "") -> Path:
+    """One curve per group (label -> run directories): :func:`plot_curves` of their ``metrics.csv`` files, read
+    as ``leaderboard.score`` reads a run (``curve_rows``), for run directories that are not in the stored results."""
+    from leaderboard.score import curve_rows
+
+    curves = pd.concat([curve_rows(pd.read_csv(Path(run) / "metrics.csv"), {"learner": label, "seed": seed})
+                        for label, runs in groups.items() for seed, run in enumerate(runs)], ignore_index=True)
+    return plot_curves(curves, pd.DataFrame(columns=["learner", "best_refined_end"]), title, Path(out))
 
 
 # -- the paper's figures, from the stored results (``leaderboard.score``) ---------------------------------------
