@@ -3,6 +3,8 @@
 ``plot_run(run_dir)`` draws one run (its ``metrics.csv`` and ``pareto_front.csv``): the best team's refined
 fraction against frames, and the final Pareto front of normalised team fitness. ``plot_seeds`` draws, for each
 group of runs, the mean and 95 % bootstrap interval of their curves, as the paper's figures 3 and 4 do.
+``paper_figures(results_dir)`` draws the paper's figures 3 to 6 from the stored results (``leaderboard.score``),
+without any run directory (``python -m leaderboard figures``, ``make figures``).
 """
 
 from __future__ import annotations
