@@ -238,8 +238,8 @@ def plot_lineage(lineage: pd.DataFrame, path: Path) -> Path:
                         vmin=0, vmax=max(1e-9, fitness[played].max(initial=0.0)), zorder=2)
     fig.colorbar(points, ax=ax, label="mean scalarised fitness of its teams")
     key = lineage.iloc[0]
-    ax.set_title(f"{key['preset']} {key['learner']} seed {int(key['seed'])}: island {int(key['island'])}'s NS-ES lineage "
-                 f"({(lineage['origin'] == 'es').sum()} products)", fontsize="medium")
+    ax.set_title(f"{key['preset']} {key['learner']} seed {int(key['seed'])}: island {int(key['island'])}'s NS-ES "
+                 f"lineage ({(lineage['origin'] == 'es').sum()} products)", fontsize="medium")
     ax.set_xlabel("generation")
     ax.set_yticks([])
     ax.legend(fontsize="x-small", loc="lower right")
