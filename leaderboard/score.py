@@ -36,7 +36,7 @@ from baselines.run import MU_COLUMNS
 from leaderboard.metrics import (bootstrap_ci, cardinality, expected_action_variance, expected_utility, hypervolume,
                                  running_best)
 from leaderboard.states import STATES_DIR, load_states
-from leaderboard.sweep import DONE
+from leaderboard.sweep import DONE, played_frames
 from mining_env import ENV_IDS
 from mining_env.config import CLASS_NAMES, fitness_bounds, layout_for_seed, make_config, normalise_fitness
 from moiim.policy import PolicyStack
@@ -149,8 +149,7 @@ def is_finished(run_dir: str | Path) -> bool:
     front, metrics, done = run_dir / "pareto_front.csv", run_dir / "metrics.csv", run_dir / DONE
     if not (front.exists() and metrics.exists()) or front.stat().st_mtime_ns < metrics.stat().st_mtime_ns:
         return False
-    played = int(pd.read_csv(metrics, usecols=["frames"])["frames"].iloc[-1])
-    return not done.exists() or json.loads(done.read_text())["frames"] == played
+    return not done.exists() or json.loads(done.read_text())["frames"] == played_frames(run_dir)
 
 
 def sweep_runs(root: str | Path) -> list[tuple[Path, str]]:

@@ -116,7 +116,7 @@ def run_one(spec: RunSpec, root: str) -> dict[str, Any]:
 
     out = spec.directory(root)
     if is_done(spec, root):
-        return {"run": str(out), "status": "skipped", "frames": _played(out), "seconds": 0.0}
+        return {"run": str(out), "status": "skipped", "frames": played_frames(out), "seconds": 0.0}
     torch.set_num_threads(1)
     started = time.perf_counter()
     if spec.learner in MOIIM_LEARNERS:
@@ -127,11 +127,12 @@ def run_one(spec: RunSpec, root: str) -> dict[str, Any]:
         from baselines.learners import train_learner
 
         train_learner(spec.learner, spec.config(), out, resume=True, progress=False)
-    write_json_atomic(out / DONE, {"frames_asked": spec.frames, "frames": _played(out)})
-    return {"run": str(out), "status": "done", "frames": _played(out), "seconds": time.perf_counter() - started}
+    write_json_atomic(out / DONE, {"frames_asked": spec.frames, "frames": played_frames(out)})
+    return {"run": str(out), "status": "done", "frames": played_frames(out), "seconds": time.perf_counter() - started}
 
 
-def _played(out: Path) -> int:
+def played_frames(out: Path) -> int:
+    """The frames of the last row of the run's ``metrics.csv``."""
     import pandas as pd
 
     return int(pd.read_csv(out / "metrics.csv", usecols=["frames"])["frames"].iloc[-1])
@@ -148,7 +149,7 @@ def sweep(specs: Sequence[RunSpec], root: str | Path, workers: int = 1, ray_addr
     todo = [spec for spec in specs if not is_done(spec, root)]
     _log.info("sweep: %d runs, %d done already, %d to run in %s", len(specs), len(specs) - len(todo), len(todo),
               root)
-    results = {spec: {"run": str(spec.directory(root)), "status": "skipped", "frames": _played(
+    results = {spec: {"run": str(spec.directory(root)), "status": "skipped", "frames": played_frames(
         spec.directory(root)), "seconds": 0.0} for spec in specs if spec not in todo}
     bar = tqdm(total=sum(spec.frames for spec in todo), unit="frame", unit_scale=True, disable=not progress,
                desc="sweep", dynamic_ncols=True)
