@@ -26,6 +26,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/engine.py
 	$(PY) benchmarks/training.py
 	$(PY) benchmarks/training_baselines.py
+	$(PY) benchmarks/sweep_scaling.py
 
 # The paper's figures and the leaderboard page, redrawn from the stored results (leaderboard/results) in seconds.
 figures: $(STAMP)
