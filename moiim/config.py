@@ -76,6 +76,13 @@ class TrainConfig:
     """How a team is drawn from the pools (alg. 2, lines 6 and 13): ``False`` draws a policy for every slot (SPEC
     3); ``True`` draws one policy per class per team, played by every agent of that class in the team. The
     mainland's operators act on policies, so a shared team's children stay shared. [A]"""
+    progress_bonus: float = 0.0
+    """The mainland selects on ``Phi`` plus this times each team's stage progress: the ore value its classes
+    advanced (``class_credits``: discovered, excavated, refined) over three times the layout's ore value, in
+    ``[0, 1]``. Below the smallest step of ``Phi`` (``phi_1``'s last ore, about 0.025 on ``c3``), each objective
+    still orders teams by ``Phi`` first, and among equal ``Phi`` puts first the team that brought more ores
+    further; the refined fraction, the fronts and the archives read ``Phi`` alone. ``0``: the paper's selection on
+    ``Phi``. [A]"""
 
     # -- initial populations (alg. 2, line 2) ----------------------------------------------------------------
     initial_pool_size: int = 0
@@ -153,7 +160,7 @@ class TrainConfig:
         if isinstance(self.init_scale, bool) or not isinstance(self.init_scale, (int, float)) \
                 or not 0 < self.init_scale < math.inf:
             _fail("init_scale", self.init_scale, "expected a finite number > 0")
-        for name in ("mutation_std_scale", "mu_learning_rate", "mu_entropy"):
+        for name in ("mutation_std_scale", "mu_learning_rate", "mu_entropy", "progress_bonus"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value < 0:

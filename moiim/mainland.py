@@ -175,6 +175,20 @@ def next_generation(teams: Teams, phi: np.ndarray, registry: PolicyRegistry, rng
     return Generation(Teams.concatenate([teams[elites], new_teams]), elites, rank, crowding)
 
 
+def progress_shaped(phi: np.ndarray, class_credits: np.ndarray, total_value: float, bonus: float) -> np.ndarray:
+    """``Phi + bonus * progress`` per team (``TrainConfig.progress_bonus``), ``progress`` in ``[0, 1]``: the ore
+    value its classes advanced (``class_credits (M, 3)``: discovered, excavated, refined) over three times the
+    layout's ``total_value``. With ``bonus`` below the smallest step of ``Phi``, each objective orders the teams
+    by ``Phi`` first and by progress among equal ``Phi``: no team overtakes one that refined more there."""
+    phi = _check_fitness(phi)
+    credits = np.asarray(class_credits, dtype=np.float64)
+    if credits.shape != (len(phi), 3):
+        raise ValueError(f"class_credits has shape {credits.shape}; expected ({len(phi)}, 3), one row per team")
+    if not (np.isfinite(total_value) and total_value > 0):
+        raise ValueError(f"total_value={total_value!r} is invalid: expected the layout's ore value, > 0")
+    return phi + bonus * (credits.sum(axis=1) / (3 * total_value))[:, None]
+
+
 class _Births:
     """The new policies of a generation, given their ids as they are made and registered together at the end: the
     registry's checks then run once per generation. Their parents are all in the evaluated population, which is

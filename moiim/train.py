@@ -42,7 +42,7 @@ from moiim.config import RUN_CONTROL_FIELDS, TrainConfig
 from moiim.diagnostics import BEST_TEAM_COLUMNS, ISLAND_COLUMNS, slot_shares, team_origins
 from moiim.evaluation import Evaluation, TeamEvaluator
 from moiim.island import Island, IslandPlan
-from moiim.mainland import next_generation
+from moiim.mainland import next_generation, progress_shaped
 from moiim.migration import migrate
 from moiim.policy import n_parameters, random_vectors
 from moiim.registry import PolicyRegistry
@@ -119,13 +119,21 @@ class MOIIM:
         self.registry.record_evaluations(teams, evaluation.phi_normalised)
         self.period_credits += evaluation.class_credits.sum(axis=0)
         self._feed_islands(teams, evaluation)
-        generation = next_generation(teams, evaluation.phi, self.registry, self.rng, self.generation,
-                                     self.config.n_elites, self.config.mutation_prob, self.config.mutation_fraction,
-                                     self.config.mutation_std_scale, self.config.crossover)
+        generation = next_generation(teams, self._selection_fitness(evaluation), self.registry, self.rng,
+                                     self.generation, self.config.n_elites, self.config.mutation_prob,
+                                     self.config.mutation_fraction, self.config.mutation_std_scale,
+                                     self.config.crossover)
         self.evaluated_teams, self.teams = teams, generation.teams
         self.generation += 1
         self._release_unused()
         return generation
+
+    def _selection_fitness(self, evaluation: Evaluation) -> np.ndarray:
+        """What the mainland selects on: ``Phi``, or with ``TrainConfig.progress_bonus`` the shaped ``Phi``."""
+        if not self.config.progress_bonus:
+            return evaluation.phi
+        return progress_shaped(evaluation.phi, evaluation.class_credits, float(self.layout.ore_values.sum()),
+                               self.config.progress_bonus)
 
     def _record_best_team(self, teams: Teams, evaluation: Evaluation) -> None:
         """A row of ``best_teams.csv`` when a team refines more than every team before it."""

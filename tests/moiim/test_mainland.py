@@ -15,8 +15,8 @@ from pymoo.core.problem import Problem
 from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
 from scipy.stats import chisquare
 
-from moiim.mainland import (crowded_tournament, mutate, next_generation, one_point_crossover, rank_and_crowding,
-                            select_elites)
+from moiim.mainland import (crowded_tournament, mutate, next_generation, one_point_crossover, progress_shaped,
+                            rank_and_crowding, select_elites)
 from moiim.registry import PolicyRegistry
 from moiim.teams import Teams
 
@@ -111,6 +111,35 @@ def test_fully_tied_teams_are_drawn_as_elites_at_random():
     counts = np.bincount(np.concatenate([select_elites(rank, crowding, 5, rng) for _ in range(2000)]),
                          minlength=20)
     assert scipy.stats.chisquare(counts).pvalue > P_MIN  # uniform: each team 500 times in expectation
+
+
+def test_progress_shaping_orders_teams_that_refine_the_same_ores_and_keeps_every_other_order():
+    # Three teams with Phi (0, 0): nothing refined. Team 1 discovered ores worth 6 and excavated 2; team 2
+    # discovered 3; team 0 nothing. The layout's ores are worth 20, so progress is 8 / 60 and 3 / 60.
+    phi = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [2.0, 0.5]])
+    credits = np.array([[0.0, 0, 0], [6, 2, 0], [3, 0, 0], [0, 0, 0]])
+    shaped = progress_shaped(phi, credits, total_value=20.0, bonus=0.01)
+    np.testing.assert_allclose(shaped[:3, 0], [0.0, 0.01 * 8 / 60, 0.01 * 3 / 60], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(shaped[:, 0] - phi[:, 0], shaped[:, 1] - phi[:, 1])
+    rank, _ = rank_and_crowding(shaped)
+    assert rank.tolist() == [3, 1, 2, 0]  # the team that refined stays first; the ties are broken by progress
+    assert rank_and_crowding(phi)[0].tolist() == [1, 1, 1, 0]
+    with pytest.raises(ValueError, match="class_credits has shape"):
+        progress_shaped(phi, credits[:, :2], 20.0, 0.01)
+    with pytest.raises(ValueError, match="total_value=0.0"):
+        progress_shaped(phi, credits, 0.0, 0.01)
+
+
+@settings(max_examples=60, deadline=None)
+@given(fronts, st.integers(0, 2**32 - 1))
+def test_progress_below_the_smallest_step_orders_each_objective_by_phi_then_progress(phi, seed):
+    credits = np.random.default_rng(seed).uniform(0, 10, (len(phi), 3))
+    shaped = progress_shaped(phi, credits, total_value=10.0, bonus=0.5)  # Phi's steps here are 1 > 0.5
+    progress = credits.sum(axis=1)
+    for i in range(2):
+        by_phi = np.sign(phi[:, None, i] - phi[None, :, i])
+        lexicographic = np.where(by_phi != 0, by_phi, np.sign(progress[:, None] - progress[None]))
+        assert np.array_equal(np.sign(shaped[:, None, i] - shaped[None, :, i]), lexicographic)
 
 
 def test_tournament_preference_order():

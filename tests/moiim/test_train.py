@@ -49,6 +49,17 @@ def test_same_seed_same_run_bit_for_bit(tmp_path):
     assert len(c) == len(a)
 
 
+def test_progress_bonus_changes_the_mainlands_selection_only(tmp_path):
+    plain = train(tiny_config(total_frames=5 * FRAMES_PER_GENERATION, init_scale=10.0), tmp_path / "a",
+                  progress=False)
+    shaped = train(tiny_config(total_frames=5 * FRAMES_PER_GENERATION, init_scale=10.0, progress_bonus=0.01),
+                   tmp_path / "b", progress=False)
+    first_play = ["frames", "best_refined_fraction", "mean_refined_fraction", "hypervolume"]
+    pd.testing.assert_frame_equal(plain[first_play].iloc[:1], shaped[first_play].iloc[:1])  # same first teams
+    assert not comparable(plain).equals(comparable(shaped))  # then other teams survive
+    assert set(shaped["best_refined_fraction"]) <= {k / 16 for k in range(17)}  # still Phi's refined fraction
+
+
 def test_frames_count_every_environment_step(tmp_path):
     metrics = train(tiny_config(total_frames=4 * FRAMES_PER_GENERATION), tmp_path, progress=False)
     frames = metrics["frames"].to_numpy()

@@ -53,6 +53,8 @@ def test_round_trip_through_a_dict():
     ("es", {"sigma": 0.1}, "es="),
     ("shared_class_policy", 1, "shared_class_policy=1"),
     ("crossover", "uniform", "crossover='uniform'"),
+    ("progress_bonus", -0.01, "progress_bonus=-0.01"),
+    ("progress_bonus", float("nan"), "progress_bonus=nan"),
 ])
 def test_bad_values_name_the_field(field, value, words):
     with pytest.raises(ValueError, match=words.replace("(", r"\(").replace(")", r"\)")):
