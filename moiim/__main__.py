@@ -2,12 +2,14 @@
 ``python -m moiim diagnose RUN_DIR...`` prints whether each island operator does its job in those runs.
 
 ``--env presence_only=true`` (repeatable) overrides a field of the environment's config for the run
-(``TrainConfig.env_overrides``); values are read as JSON (``true``, ``3``, ``0.5``), anything else as a string.
+(``TrainConfig.env_overrides``); ``--set progress_bonus=0.01`` (repeatable) a field of the preset's
+``TrainConfig``, for ablations. Values are read as JSON (``true``, ``3``, ``0.5``), anything else as a string.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import sys
@@ -15,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-from moiim.config import PRESETS, RUN_CONTROL_FIELDS, make_train_config
+from moiim.config import NESTED_CONFIGS, PRESETS, RUN_CONTROL_FIELDS, TrainConfig, make_train_config
 from moiim.diagnostics import operator_summary
 from moiim.train import load_config, train
 
@@ -27,14 +29,38 @@ def parse_frames(text: str) -> int:
     return int(value)
 
 
-def parse_env_override(text: str) -> tuple[str, object]:
-    name, sep, value = text.partition("=")
-    if not sep or not name:
-        raise argparse.ArgumentTypeError(f"--env {text!r}: expected FIELD=VALUE, e.g. presence_only=true")
-    try:
-        return name, json.loads(value)
-    except json.JSONDecodeError:
-        return name, value
+def _override_parser(flag: str, example: str):
+    def parse(text: str) -> tuple[str, object]:
+        name, sep, value = text.partition("=")
+        if not sep or not name:
+            raise argparse.ArgumentTypeError(f"{flag} {text!r}: expected FIELD=VALUE, e.g. {example}")
+        try:
+            return name, json.loads(value)
+        except json.JSONDecodeError:
+            return name, value
+    return parse
+
+
+parse_env_override = _override_parser("--env", "presence_only=true")
+parse_config_override = _override_parser("--set", "progress_bonus=0.01")
+NOT_SETTABLE = {"env_preset": "--preset", "env_overrides": "--env", "seed": "--seed", "device": "--device",
+                "total_frames": "--frames", "checkpoint_every": "--checkpoint-every",
+                "checkpoint_minutes": "--checkpoint-minutes"}
+"""Fields that ``--set`` leaves to their own flags."""
+
+
+def _settings(parser: argparse.ArgumentParser, pairs: list[tuple[str, object]]) -> dict:
+    """The ``--set`` overrides as a dict; a field with its own flag, or a nested config, is a usage error."""
+    fields = [field.name for field in dataclasses.fields(TrainConfig)]
+    for name, _ in pairs:
+        if name not in fields:
+            settable = [f for f in fields if f not in NOT_SETTABLE and f not in NESTED_CONFIGS]
+            parser.error(f"--set {name}: not a field of TrainConfig; allowed: {', '.join(settable)}")
+        if name in NOT_SETTABLE:
+            parser.error(f"--set {name}: use {NOT_SETTABLE[name]}")
+        if name in NESTED_CONFIGS:
+            parser.error(f"--set {name}: a nested config ({NESTED_CONFIGS[name].__name__}); choose a preset that sets it")
+    return dict(pairs)
 
 
 def _with_env(parser: argparse.ArgumentParser, config, env: list[tuple[str, object]]):
@@ -63,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--device", default=None, help="torch device (default: the preset's, cpu)")
     run.add_argument("--env", type=parse_env_override, action="append", default=[], metavar="FIELD=VALUE",
                      help="override a field of the environment's config (repeatable), e.g. presence_only=true")
+    run.add_argument("--set", type=parse_config_override, action="append", default=[], metavar="FIELD=VALUE",
+                     help="override a field of the preset's TrainConfig (repeatable), e.g. progress_bonus=0.01")
     run.add_argument("--out", type=Path, required=True, help="run directory")
     run.add_argument("--resume", action="store_true",
                      help="continue the run in --out from its last checkpoint (--frames may extend it); "
@@ -90,13 +118,15 @@ def main(argv: list[str] | None = None) -> int:
     run_control = {name: value for name, value in (
         ("total_frames", args.frames), ("checkpoint_every", args.checkpoint_every),
         ("checkpoint_minutes", args.checkpoint_minutes)) if value is not None}
+    settings = _settings(parser, args.set)
     if args.resume and (args.out / "config.json").exists():
         config = _validated(parser, load_config(args.out), run_control)
-        asked = make_train_config(args.preset or "paper-c3", seed=config.seed, device=config.device,
-                                  env_overrides=config.env_overrides,
-                                  **{name: getattr(config, name) for name in RUN_CONTROL_FIELDS})
+        asked = _validated(parser, make_train_config(
+            args.preset or "paper-c3", seed=config.seed, device=config.device, env_overrides=config.env_overrides,
+            **{name: getattr(config, name) for name in RUN_CONTROL_FIELDS}), settings)
         conflicts = [f"--{name}" for name, differs in (
             ("preset", args.preset is not None and asked != config),
+            ("set", bool(settings) and _validated(parser, config, settings) != config),
             ("env", bool(args.env) and dict(_with_env(parser, config, args.env).env_overrides)
              != dict(config.env_overrides)),
             ("seed", args.seed is not None and args.seed != config.seed),
@@ -109,8 +139,8 @@ def main(argv: list[str] | None = None) -> int:
         overrides = {"seed": 0 if args.seed is None else args.seed, **run_control}
         if args.device is not None:
             overrides["device"] = args.device
-        config = _with_env(parser, _validated(parser, make_train_config(args.preset or "paper-c3"), overrides),
-                           args.env)
+        config = _with_env(parser, _validated(parser, make_train_config(args.preset or "paper-c3"),
+                                              {**settings, **overrides}), args.env)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     metrics = train(config, args.out, resume=args.resume, progress=not args.quiet)
     last = metrics.iloc[-1]

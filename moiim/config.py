@@ -27,7 +27,8 @@ from moiim.mainland import CROSSOVERS
 from moiim.novelty_es import ESConfig
 from moiim.sampling import STRATEGIES as SAMPLING_STRATEGIES
 
-_NESTED = {"autoencoder": AutoencoderConfig, "es": ESConfig, "ddpg": DDPGConfig}
+NESTED_CONFIGS = {"autoencoder": AutoencoderConfig, "es": ESConfig, "ddpg": DDPGConfig}
+"""The fields of ``TrainConfig`` that are configs of their own."""
 
 
 def _fail(name: str, value: Any, allowed: str) -> None:
@@ -171,7 +172,7 @@ class TrainConfig:
             _fail("shared_class_policy", self.shared_class_policy, "expected True or False")
         if self.sampling not in SAMPLING_STRATEGIES:
             _fail("sampling", self.sampling, f"expected one of {SAMPLING_STRATEGIES}")
-        for name, kind in _NESTED.items():
+        for name, kind in NESTED_CONFIGS.items():
             if not isinstance(getattr(self, name), kind):
                 _fail(name, getattr(self, name), f"expected a {kind.__name__}")
         try:
@@ -212,7 +213,7 @@ class TrainConfig:
         values = dict(values)
         if "env_overrides" in values:
             values["env_overrides"] = tuple(dict(values["env_overrides"]).items())
-        for name, kind in _NESTED.items():
+        for name, kind in NESTED_CONFIGS.items():
             if isinstance(values.get(name), Mapping):
                 values[name] = kind(**values[name])
         return cls(**values)

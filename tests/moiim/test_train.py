@@ -223,6 +223,29 @@ def test_cli_env_overrides_are_parsed_validated_and_kept_on_resume(tmp_path, cap
                  "--quiet"]) == 0
 
 
+def test_cli_set_overrides_a_config_field_refuses_the_others_and_is_kept_on_resume(tmp_path, capsys):
+    from moiim.__main__ import main
+    from moiim.train import load_config
+
+    for bad, words in ((["--set", "no_such_field=1"], "not a field of TrainConfig; allowed: population_size"),
+                       (["--set", "seed=3"], "--set seed: use --seed"),
+                       (["--set", "es=3"], "a nested config (ESConfig)"),
+                       (["--set", "progress_bonus=-1"], "progress_bonus=-1 is invalid")):
+        with pytest.raises(SystemExit) as stop:
+            main(["train", "--out", str(tmp_path / "new"), *bad])
+        assert stop.value.code == 2 and words in capsys.readouterr().err
+    run = tmp_path / "run"
+    args = ["train", "--preset", "paper-c1", "--set", "progress_bonus=0.01", "--set", "population_size=4",
+            "--set", "n_elites=1", "--out", str(run), "--frames", "200", "--quiet"]
+    assert main(args) == 0
+    config = load_config(run)
+    assert (config.progress_bonus, config.population_size, config.env_preset) == (0.01, 4, "c1")
+    assert main([*args, "--resume", "--frames", "400"]) == 0  # the same --set is no conflict
+    with pytest.raises(SystemExit) as stop:
+        main(["train", "--out", str(run), "--resume", "--set", "progress_bonus=0.02"])
+    assert stop.value.code == 2 and "--set" in capsys.readouterr().err
+
+
 def _assert_shared(teams):
     for ids, classes in zip(teams.ids, teams.classes):
         for c in np.unique(classes):
