@@ -1,0 +1,75 @@
+"""An ablation table of MOI-IM: each variant's best refined fraction per seed, against the presets it changes.
+
+    python -m moiim train --preset paper-c1 --set progress_bonus=0.01 --seed S --frames 5e5 \\
+        --out runs/ablation/paper-c1+progress_bonus=0.01/seedS
+    python docs/analysis/ablation.py [--runs runs/ablation] [--out docs/ablation.csv]
+
+Reads ``RUNS/VARIANT/seedS/{config.json,metrics.csv}``. A variant's changes are read from its runs' ``config.json``
+against every ``moiim.config.PRESETS`` entry of the same rung: the preset it differs from in the fewest fields is
+its base, and those fields are its changes. Writes one row per variant and seed (the best refined fraction within
+each budget the run reached) to ``--out`` and prints, per variant, the mean and range over seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from leaderboard.metrics import running_best
+from moiim.config import PRESETS, RUN_CONTROL_FIELDS
+from moiim.storage import write_csv_atomic
+from moiim.train import load_config
+
+BUDGETS = (500_000, 1_500_000)
+RUN_FIELDS = {"seed", "device", *RUN_CONTROL_FIELDS}
+"""Fields that say how a run is run, not what is learnt: never a variant's change."""
+
+
+def changes(config) -> tuple[str, str]:
+    """The nearest preset of ``config``'s rung and the fields that differ from it, as ``name=value`` pairs."""
+    mine = {k: v for k, v in config.to_dict().items() if k not in RUN_FIELDS}
+    best = None
+    for name, preset in PRESETS.items():
+        theirs = {k: v for k, v in preset.to_dict().items() if k not in RUN_FIELDS}
+        if theirs["env_preset"] != mine["env_preset"]:
+            continue
+        differ = [f"{k}={mine[k]}" for k in mine if mine[k] != theirs[k]]
+        if best is None or len(differ) < len(best[1]):
+            best = (name, differ)
+    return best[0], " ".join(best[1])
+
+
+def table(runs: Path) -> pd.DataFrame:
+    rows = []
+    for metrics_path in sorted(runs.glob("*/seed*/metrics.csv")):
+        run = metrics_path.parent
+        metrics = pd.read_csv(metrics_path)
+        base, changed = changes(load_config(run))
+        end = int(metrics["frames"].iloc[-1])
+        row = {"variant": run.parent.name, "base": base, "changes": changed or "(none)",
+               "seed": int(run.name.removeprefix("seed")), "frames": end}
+        for budget in BUDGETS:  # a run that stopped before a budget has no value there
+            row[f"best_refined_{budget / 1e6:g}M"] = float(running_best(metrics, np.array([budget]))[0]) \
+                if end >= budget else np.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", type=Path, default=Path("runs/ablation"))
+    parser.add_argument("--out", type=Path, default=Path("docs/ablation.csv"))
+    args = parser.parse_args()
+    runs = table(args.runs)
+    write_csv_atomic(args.out, runs)
+    columns = [c for c in runs if c.startswith("best_refined")]
+    summary = runs.groupby(["variant", "base", "changes"])[columns].agg(["mean", "min", "max", "count"]).round(3)
+    pd.set_option("display.width", 200)
+    print(summary.to_string())
+
+
+if __name__ == "__main__":
+    main()
