@@ -85,6 +85,11 @@ class TrainConfig:
     further; the refined fraction, the fronts and the archives read ``Phi`` alone. ``0``: the paper's selection on
     ``Phi``. [A]"""
 
+    immigrants: int = 0
+    """Teams of fresh random policies (drawn as the initial ones: ``init_scale``, classes from ``mu``) that take
+    the place of the last of each generation's new teams, as random immigrants (Grefenstette 1992) keep a
+    genetic algorithm sampling where its population has not been. ``0``: the paper's mainland. [A]"""
+
     # -- initial populations (alg. 2, line 2) ----------------------------------------------------------------
     initial_pool_size: int = 0
     """Random policies per class in the initial populations ``pop_i``; ``0``: enough to fill every slot of every
@@ -144,7 +149,7 @@ class TrainConfig:
         positive_ints = ("total_frames", "checkpoint_every", "population_size", "n_elites", "migration_period",
                          "buffer_capacity")
         non_negative_ints = ("seed", "initial_pool_size", "ae_train_steps", "es_steps_per_generation",
-                             "ddpg_steps_per_generation")
+                             "ddpg_steps_per_generation", "immigrants")
         for name in positive_ints + non_negative_ints:
             value = getattr(self, name)
             low = 1 if name in positive_ints else 0
@@ -152,6 +157,9 @@ class TrainConfig:
                 _fail(name, value, f"expected an integer >= {low}")
         if self.n_elites >= self.population_size:
             _fail("n_elites", self.n_elites, f"expected fewer than population_size={self.population_size}")
+        if self.immigrants > self.population_size - self.n_elites:
+            _fail("immigrants", self.immigrants, "expected at most population_size - n_elites = "
+                  f"{self.population_size - self.n_elites}, the new teams of a generation")
         for name in ("mutation_prob", "mutation_fraction"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 _fail(name, getattr(self, name), "expected a probability in [0, 1]")

@@ -86,12 +86,7 @@ class MOIIM:
     # -- alg. 2, lines 1-7 ---------------------------------------------------------------------------------------
     def start(self) -> None:
         """Random pools per class, teams drawn with ``mu``, one mainland generation, then archives and islands."""
-        size = self.config.population_size * self.layout.n_agents
-        pool = self.config.initial_pool_size or -(-size // N_CLASSES)  # 0: enough to fill every slot [A]
-        pools = [self.registry.add(random_vectors(pool, self.generator, scale=self.config.init_scale), c, "init", 0)
-                 for c in range(N_CLASSES)]
-        self.teams = sample_teams(self.config.population_size, self.layout.n_agents, softmax(self.w), pools,
-                                  self.rng, self.config.shared_class_policy)
+        self.teams = self._random_teams(self.config.population_size, self.config.initial_pool_size)
         self._release_unused()
         generation = self.mainland_generation()
         for island in self.islands:
@@ -99,6 +94,15 @@ class MOIIM:
         self.archive_elites(generation)
         for island in self.islands:
             island.draw_parent(self.registry, self.target, self.rng)
+
+    def _random_teams(self, n_teams: int, pool_size: int = 0) -> Teams:
+        """``n_teams`` teams drawn with ``mu`` from fresh random pools of ``pool_size`` policies per class (``0``:
+        enough to fill every slot [A]), registered as ``init`` policies of this generation."""
+        pool = pool_size or -(-n_teams * self.layout.n_agents // N_CLASSES)
+        pools = [self.registry.add(random_vectors(pool, self.generator, scale=self.config.init_scale), c, "init",
+                                   self.generation) for c in range(N_CLASSES)]
+        return sample_teams(n_teams, self.layout.n_agents, softmax(self.w), pools, self.rng,
+                            self.config.shared_class_policy)
 
     # -- alg. 3 ----------------------------------------------------------------------------------------------------
     def mainland_generation(self, plans: Sequence[IslandPlan] = ()):
@@ -124,6 +128,9 @@ class MOIIM:
                                      self.config.mutation_fraction, self.config.mutation_std_scale,
                                      self.config.crossover)
         self.evaluated_teams, self.teams = teams, generation.teams
+        if self.config.immigrants:
+            kept = len(generation.teams) - self.config.immigrants
+            self.teams = Teams.concatenate([generation.teams[:kept], self._random_teams(self.config.immigrants)])
         self.generation += 1
         self._release_unused()
         return generation

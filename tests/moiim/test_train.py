@@ -60,6 +60,23 @@ def test_progress_bonus_changes_the_mainlands_selection_only(tmp_path):
     assert set(shaped["best_refined_fraction"]) <= {k / 16 for k in range(17)}  # still Phi's refined fraction
 
 
+def test_immigrants_are_fresh_random_teams_at_the_end_of_every_generation():
+    from moiim.train import MOIIM
+
+    run = MOIIM(tiny_config(immigrants=2))
+    run.start()
+    for _ in range(3):
+        plans = run.plan_island_steps()
+        run.mainland_generation(plans)
+        run.island_steps(plans)
+        lineage = run.registry.lineage().set_index("id")
+        born = lineage.loc[run.teams.ids.reshape(-1)]
+        newest = born[["origin", "generation"]].to_numpy().reshape(len(run.teams), -1, 2)
+        assert (newest[-2:, :, 0] == "init").all() and (newest[-2:, :, 1] == run.generation - 1).all()
+        assert not ((newest[:-2, :, 0] == "init") & (newest[:-2, :, 1] == run.generation - 1)).any()
+    assert len(run.teams) == 4
+
+
 def test_frames_count_every_environment_step(tmp_path):
     metrics = train(tiny_config(total_frames=4 * FRAMES_PER_GENERATION), tmp_path, progress=False)
     frames = metrics["frames"].to_numpy()

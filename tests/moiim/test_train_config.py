@@ -55,6 +55,8 @@ def test_round_trip_through_a_dict():
     ("crossover", "uniform", "crossover='uniform'"),
     ("progress_bonus", -0.01, "progress_bonus=-0.01"),
     ("progress_bonus", float("nan"), "progress_bonus=nan"),
+    ("immigrants", -1, "immigrants=-1"),
+    ("immigrants", 16, "immigrants=16.*population_size - n_elites = 15"),
 ])
 def test_bad_values_name_the_field(field, value, words):
     with pytest.raises(ValueError, match=words.replace("(", r"\(").replace(")", r"\)")):
