@@ -31,7 +31,7 @@ bench: $(STAMP)
 # The paper's figures and the leaderboard page, redrawn from the stored results (leaderboard/results) in seconds.
 figures: $(STAMP)
 	$(PY) -m leaderboard figures
-	$(PY) -m leaderboard build
+	$(PY) -m leaderboard build --readme README.md
 
 # Every run behind the stored results, then their scores, figures and page: about 9 CPU-hours, i.e. 4.5 hours
 # with the default two workers (README, "The leaderboard"). Add RAY=auto to run the sweeps on a Ray cluster.

@@ -583,6 +583,56 @@ def build(results_dir: str | os.PathLike = "leaderboard/results", markdown: str 
     return markdown, page
 
 
+RANGE_COLUMNS = (("best_refined_0.5M", "refined at 0.5 M (%)"), ("best_refined_1.5M", "refined at 1.5 M (%)"),
+                 ("best_refined_end", "refined at the end (%)"), ("hypervolume", "hypervolume"),
+                 ("cardinality", "front size"))
+"""The README's table (issue 11): these columns of ``runs.csv``, mean and range over seeds."""
+README_BLOCK = re.compile(r"(<!-- leaderboard (?P<preset>[\w-]+): written by `python -m leaderboard build "
+                          r"--readme README.md` -->\n)(?P<body>.*?)(<!-- /leaderboard (?P=preset) -->)", re.S)
+"""A block of a README that ``--readme`` rewrites with :func:`range_table` of its preset."""
+
+
+def range_table(runs: pd.DataFrame, preset: str) -> str:
+    """Markdown: a row per learner of ``preset`` (learners by their mean refined fraction at 1.5 M frames, then
+    the reference rows), its number of seeds and, per :data:`RANGE_COLUMNS`, the mean (min–max) over seeds."""
+    rows = runs[runs["preset"] == preset]
+    if rows.empty:
+        raise ValueError(f"runs.csv has no run of preset {preset!r}; presets: {sorted(runs['preset'].unique())}")
+
+    def order(item):
+        learner, group = item
+        reference = (group["source"] == "reference").all()
+        return reference, -np.nan_to_num(group["best_refined_1.5M"].mean(), nan=-1), learner
+
+    lines = ["| learner | seeds | " + " | ".join(title for _, title in RANGE_COLUMNS) + " |",
+             "|---|--:|" + "--:|" * len(RANGE_COLUMNS)]
+    for learner, group in sorted(rows.groupby("learner"), key=order):
+        cells = []
+        for column, title in RANGE_COLUMNS:
+            values = group[column].dropna().to_numpy(dtype=float)
+            scale, digits = (100, 1) if column.startswith("best_refined") else (1, 1 if column == "cardinality"
+                                                                                else 3)
+            cells.append("–" if len(values) == 0 else f"{scale * values.mean():.{digits}f} "
+                         f"({scale * values.min():.{digits}f}–{scale * values.max():.{digits}f})")
+        lines.append(f"| {_md_escape(learner)} | {len(group)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def update_readme(path: str | os.PathLike, runs: pd.DataFrame) -> list[str]:
+    """Rewrite every :data:`README_BLOCK` of ``path`` with its preset's :func:`range_table`; returns the
+    presets. A file without such a block is an error that shows the block to add."""
+    path = Path(path)
+    text = path.read_text()
+    presets = [match["preset"] for match in README_BLOCK.finditer(text)]
+    if not presets:
+        raise ValueError(f"{path} has no block to write; add one per preset, e.g.\n<!-- leaderboard c3: written by "
+                         "`python -m leaderboard build --readme README.md` -->\n<!-- /leaderboard c3 -->")
+    updated = README_BLOCK.sub(lambda m: m.group(1) + range_table(runs, m["preset"]) + m.group(4), text)
+    if updated != text:
+        write_bytes_atomic(path, updated.encode())
+    return presets
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The options of ``python -m leaderboard build``."""
     parser.add_argument("--results", default="leaderboard/results",
@@ -594,12 +644,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--screenshot", action="store_true",
                         help="open the page in a headless Chromium, check its images and console, and save "
                              "SITE/screenshot.png (needs chromium, chromium-driver and selenium)")
+    parser.add_argument("--readme", default=None, metavar="README",
+                        help="also rewrite README's leaderboard blocks: per preset, the mean and range over seeds "
+                             "of the refined fraction at 0.5 and 1.5 M frames and at the end, hypervolume and "
+                             "front size")
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
     markdown, page = build(args.results, args.markdown, args.site, stamp=args.stamp)
     print(f"wrote {markdown} and {page}")
+    if args.readme:
+        presets = update_readme(args.readme, load_runs(Path(args.results) / "runs.csv"))
+        print(f"wrote the {', '.join(presets)} table(s) of {args.readme}")
     if args.screenshot:
         from leaderboard.browser import screenshot_page
 

@@ -264,3 +264,40 @@ def test_build_cli_with_screenshot(tmp_path, capsys):
     assert (site / "screenshot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "commit abc123" in (site / "index.html").read_text()
     assert "screenshot.png" in capsys.readouterr().out
+
+
+def test_readme_blocks_get_each_presets_range_table_and_nothing_else_changes(tmp_path):
+    import pandas as pd
+
+    from leaderboard.build import range_table, update_readme
+
+    runs = pd.DataFrame({
+        "preset": ["c3"] * 5 + ["c4"],
+        "learner": ["a", "a", "b", "planner", "planner", "a"],
+        "source": ["sweep", "sweep", "sweep", "reference", "reference", "sweep"],
+        "best_refined_0.5M": [0.0, 0.125, 0.25, np.nan, np.nan, 0.5],
+        "best_refined_1.5M": [0.125, 0.25, 0.25, np.nan, np.nan, 0.5],
+        "best_refined_end": [0.125, 0.25, 0.25, 1.0, 0.9375, 0.5],
+        "hypervolume": [0.02, 0.04, 0.1, 1.2, 1.1, 0.3],
+        "cardinality": [1, 3, 2, 1, 1, 1]})
+    table = range_table(runs, "c3").splitlines()
+    # b (25 % at 1.5 M) before a (18.75 %); the reference row last whatever its score; a budget with no value: –
+    assert table[2:] == [
+        "| b | 1 | 25.0 (25.0–25.0) | 25.0 (25.0–25.0) | 25.0 (25.0–25.0) | 0.100 (0.100–0.100) | 2.0 (2.0–2.0) |",
+        "| a | 2 | 6.2 (0.0–12.5) | 18.8 (12.5–25.0) | 18.8 (12.5–25.0) | 0.030 (0.020–0.040) | 2.0 (1.0–3.0) |",
+        "| planner | 2 | – | – | 96.9 (93.8–100.0) | 1.150 (1.100–1.200) | 1.0 (1.0–1.0) |"]
+    readme = tmp_path / "README.md"
+    block = "<!-- leaderboard {0}: written by `python -m leaderboard build --readme README.md` -->\n{1}" \
+            "<!-- /leaderboard {0} -->\n"
+    readme.write_text("# Title\n\n" + block.format("c3", "an old table\n") + "\ntext\n" + block.format("c4", ""))
+    assert update_readme(readme, runs) == ["c3", "c4"]
+    assert readme.read_text() == ("# Title\n\n" + block.format("c3", range_table(runs, "c3")) + "\ntext\n"
+                                  + block.format("c4", range_table(runs, "c4")))
+    before = readme.read_bytes()
+    update_readme(readme, runs)
+    assert readme.read_bytes() == before  # idempotent
+    readme.write_text("# no block\n")
+    with pytest.raises(ValueError, match="has no block to write; add one per preset"):
+        update_readme(readme, runs)
+    with pytest.raises(ValueError, match="no run of preset 'c2'"):
+        range_table(runs, "c2")
