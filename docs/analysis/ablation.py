@@ -2,12 +2,14 @@
 
     python -m moiim train --preset paper-c1 --set progress_bonus=0.01 --seed S --frames 5e5 \\
         --out runs/ablation/paper-c1+progress_bonus=0.01/seedS
-    python docs/analysis/ablation.py [--runs runs/ablation] [--out docs/ablation.csv]
+    python docs/analysis/ablation.py [--runs runs/ablation] [--out docs/ablation.csv] [--bases docs/moiim_ladder.csv]
 
 Reads ``RUNS/VARIANT/seedS/{config.json,metrics.csv}``. A variant's changes are read from its runs' ``config.json``
 against every ``moiim.config.PRESETS`` entry of the same rung: the preset it differs from in the fewest fields is
-its base, and those fields are its changes. Writes one row per variant and seed (the best refined fraction within
-each budget the run reached) to ``--out`` and prints, per variant, the mean and range over seeds.
+its base, and those fields are its changes. The bases' own runs are taken from ``--bases`` (the ladder's table of
+``docs/analysis/moiim_ladder.py``, same seeds and budgets) where they are not among the runs. Writes one row per
+variant and seed (the best refined fraction within each budget the run reached) to ``--out`` and prints, per
+variant, the mean and range over seeds.
 """
 
 from __future__ import annotations
@@ -58,12 +60,24 @@ def table(runs: Path) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def with_bases(runs: pd.DataFrame, bases: pd.DataFrame) -> pd.DataFrame:
+    """``runs`` and, for each base preset that has no run of its own there, its rows of ``bases``."""
+    missing = sorted(set(runs["base"]) - set(runs["variant"]))
+    rows = bases[bases["preset"].isin(missing)].rename(columns={"preset": "variant"})
+    rows = rows.assign(base=rows["variant"], changes="(the preset; docs/moiim_ladder.csv)")
+    return pd.concat([rows[[c for c in runs if c in rows]], runs], ignore_index=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=Path, default=Path("runs/ablation"))
     parser.add_argument("--out", type=Path, default=Path("docs/ablation.csv"))
+    parser.add_argument("--bases", type=Path, default=Path("docs/moiim_ladder.csv"))
     args = parser.parse_args()
     runs = table(args.runs)
+    if args.bases.exists():
+        runs = with_bases(runs, pd.read_csv(args.bases))
+    runs = runs.dropna(axis=1, how="all")  # a budget no run reached
     write_csv_atomic(args.out, runs)
     columns = [c for c in runs if c.startswith("best_refined")]
     summary = runs.groupby(["variant", "base", "changes"])[columns].agg(["mean", "min", "max", "count"]).round(3)
