@@ -17,10 +17,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
-from leaderboard.metrics import running_best
+from leaderboard.score import best_refined_within
 from moiim.config import PRESETS, RUN_CONTROL_FIELDS
 from moiim.storage import write_csv_atomic
 from moiim.train import load_config
@@ -54,8 +53,7 @@ def table(runs: Path) -> pd.DataFrame:
         row = {"variant": run.parent.name, "base": base, "changes": changed or "(none)",
                "seed": int(run.name.removeprefix("seed")), "frames": end}
         for budget in BUDGETS:  # a run that stopped before a budget has no value there
-            row[f"best_refined_{budget / 1e6:g}M"] = float(running_best(metrics, np.array([budget]))[0]) \
-                if end >= budget else np.nan
+            row[f"best_refined_{budget / 1e6:g}M"] = best_refined_within(metrics, budget)
         rows.append(row)
     return pd.DataFrame(rows)
 

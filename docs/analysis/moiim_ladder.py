@@ -16,11 +16,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from leaderboard.figures import plot_seeds
-from leaderboard.metrics import running_best
+from leaderboard.score import best_refined_within
 from moiim.diagnostics import operator_summary
 from moiim.storage import write_csv_atomic
 
@@ -36,8 +35,7 @@ def table(runs: Path) -> pd.DataFrame:
         row = {"preset": preset, "rung": preset.split("-")[-1], "seed": seed, "frames": end,
                "command": f"python -m moiim train --preset {preset} --seed {seed} --frames {end:.3g}"}
         for budget in BUDGETS:  # a run that stopped before a budget has no value there
-            row[f"best_refined_{budget / 1e6:g}M"] = float(running_best(metrics, np.array([budget]))[0]) \
-                if end >= budget else np.nan
+            row[f"best_refined_{budget / 1e6:g}M"] = best_refined_within(metrics, budget)
         rows.append(row)
     return pd.DataFrame(rows)
 
