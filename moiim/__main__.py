@@ -59,7 +59,8 @@ def _settings(parser: argparse.ArgumentParser, pairs: list[tuple[str, object]]) 
         if name in NOT_SETTABLE:
             parser.error(f"--set {name}: use {NOT_SETTABLE[name]}")
         if name in NESTED_CONFIGS:
-            parser.error(f"--set {name}: a nested config ({NESTED_CONFIGS[name].__name__}); choose a preset that sets it")
+            parser.error(f"--set {name}: a nested config ({NESTED_CONFIGS[name].__name__}); choose a preset that "
+                         "sets it")
     return dict(pairs)
 
 

@@ -283,8 +283,10 @@ def test_readme_blocks_get_each_presets_range_table_and_nothing_else_changes(tmp
     table = range_table(runs, "c3").splitlines()
     # b (25 % at 1.5 M) before a (18.75 %); the reference row last whatever its score; a budget with no value: –
     assert table[2:] == [
-        "| b | 1 | 25.0 (25.0–25.0) | 25.0 (25.0–25.0) | 25.0 (25.0–25.0) | 0.100 (0.100–0.100) | 2.0 (2.0–2.0) |",
-        "| a | 2 | 6.2 (0.0–12.5) | 18.8 (12.5–25.0) | 18.8 (12.5–25.0) | 0.030 (0.020–0.040) | 2.0 (1.0–3.0) |",
+        "| b | 1 | 25.0 (25.0–25.0) | 25.0 (25.0–25.0) | 25.0 (25.0–25.0) | 0.100 (0.100–0.100) "
+        "| 2.0 (2.0–2.0) |",
+        "| a | 2 | 6.2 (0.0–12.5) | 18.8 (12.5–25.0) | 18.8 (12.5–25.0) | 0.030 (0.020–0.040) "
+        "| 2.0 (1.0–3.0) |",
         "| planner | 2 | – | – | 96.9 (93.8–100.0) | 1.150 (1.100–1.200) | 1.0 (1.0–1.0) |"]
     readme = tmp_path / "README.md"
     block = "<!-- leaderboard {0}: written by `python -m leaderboard build --readme README.md` -->\n{1}" \
