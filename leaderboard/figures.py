@@ -109,7 +109,8 @@ def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.
 PAPER_FIGURES = {
     "fig3_c3_refined.png": "Fig. 3 (left): c3, ores refined by the best team against frames, mean and 95 % band",
     "fig3_c3_fronts.png": "Fig. 3 (right): c3, median Pareto fronts over seeds; every seed's points faded",
-    "fig4_c4_refined.png": "Fig. 4: c4, MOI-IM's four sampling strategies and the baselines",
+    "fig4_c4_refined.png": "Fig. 4 (A): c4, MOI-IM's four sampling strategies and the baselines, ores refined",
+    "fig4_c4_fronts.png": "Fig. 4 (B): c4, median Pareto fronts over seeds; every seed's points faded",
     "fig5_composition.png": "Fig. 5: final team composition mu by sampling strategy, mean over seeds",
     "fig6_lineage.png": "Fig. 6: one island's NS-ES lineage (node size: descendants; colour: scalarised fitness)",
 }
@@ -260,16 +261,18 @@ def paper_figures(results_dir: str | os.PathLike) -> list[Path]:
     references = runs[runs["source"] == "reference"]
     written = []
     longer = curves["learner"].str.contains("@")  # runs past the main budget (score --label): a figure of their own
+    paper = {"c3": "fig3_c3", "c4": "fig4_c4"}
     for preset in sorted(set(curves["preset"])):
-        figure = {"c3": "fig3_c3", "c4": "fig4_c4"}.get(preset, preset)  # other presets: e.g. ladder rungs
+        figure = paper.get(preset, preset)  # other presets: e.g. ladder rungs
         for part, name in ((~longer, f"{figure}_refined.png"), (longer, f"{preset}_longer_runs_refined.png")):
             shown = curves[part & (curves["preset"] == preset)]
             if len(shown):
                 written.append(plot_curves(shown, references[references["preset"] == preset],
                                            f"{preset}: best team's refined fraction", out / name))
-    main_fronts = fronts[(fronts["preset"] == "c3") & ~fronts["learner"].str.contains("@")]
-    if len(main_fronts):
-        written.append(plot_fronts(main_fronts, "c3: final fronts", out / "fig3_c3_fronts.png"))
+    for preset, figure in paper.items():
+        main_fronts = fronts[(fronts["preset"] == preset) & ~fronts["learner"].str.contains("@")]
+        if len(main_fronts):
+            written.append(plot_fronts(main_fronts, f"{preset}: final fronts", out / f"{figure}_fronts.png"))
     moiim = curves[curves["learner"].str.startswith("moiim")]
     if "mu_rover" in curves and len(moiim.dropna(subset=["mu_rover"])):
         written.append(plot_composition(moiim, out / "fig5_composition.png"))

@@ -54,8 +54,9 @@ def test_paper_figures_from_stored_results(tmp_path):
                                       "mu_rover": 0.5, "mu_excavator": 0.25, "mu_refiner": 0.25})
                         for preset in ("c3", "c4") for learner in ("moiim", "nsga2", "nsga2@3M") for seed in (0, 1)
                         if preset == "c3" or "@" not in learner])
-    fronts = pd.DataFrame({"preset": "c3", "learner": ["moiim"] * 3 + ["nsga2"] * 2, "seed": [0, 0, 1, 0, 1],
-                           "phi0_norm": [0.9, 0.2, 0.5, 0.3, 0.1], "phi1_norm": [0.1, 0.8, 0.5, 0.3, 0.2]})
+    fronts = pd.concat([pd.DataFrame({"preset": preset, "learner": ["moiim"] * 3 + ["nsga2"] * 2,
+                                      "seed": [0, 0, 1, 0, 1], "phi0_norm": [0.9, 0.2, 0.5, 0.3, 0.1],
+                                      "phi1_norm": [0.1, 0.8, 0.5, 0.3, 0.2]}) for preset in ("c3", "c4")])
     runs = pd.DataFrame({"preset": ["c3", "c4"], "learner": "planner", "seed": 0, "best_refined_end": 1.0,
                          "source": "reference"})
     lineage = pd.DataFrame({"preset": "c3", "learner": "moiim", "seed": 0, "island": 1, "id": [0, 1, 2],
