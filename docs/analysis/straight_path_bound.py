@@ -6,9 +6,11 @@ and once it reaches the wall, slides along it to a corner. This script follows t
 the centroid of the layout's start positions, for every heading (0.5 degree apart), and counts the ores whose
 radius the path enters (``reach = 0``) or passes within ``reach`` units of. The best heading per layout is an
 estimate of what such a team can refine: it ignores detours toward ores (which cost steps) and teams that do
-not stay together.
+not stay together. With ``--convoys 2`` the team splits into two convoys of its own choice of headings (at coupling
+1 every class has an agent for each), and an ore counts when either path passes it.
 
     python docs/analysis/straight_path_bound.py --preset c3 --seeds 0 1 2 3 4
+    python docs/analysis/straight_path_bound.py --preset c1 --convoys 2
 """
 
 from __future__ import annotations
@@ -31,17 +33,19 @@ def convoy_path(start: np.ndarray, heading: float, speed: float, steps: int, siz
     return points
 
 
-def ores_passed(preset: str, seed: int, reach: float, n_headings: int = 720) -> int:
+def ores_passed(preset: str, seed: int, reach: float, convoys: int = 1, n_headings: int = 720) -> int:
+    """The most ores whose radius (plus ``reach``) the paths of ``convoys`` straight convoys enter, over headings."""
     config = make_config(preset, layout_seed=seed)
     layout = layout_for_seed(config)
     start = np.asarray(layout.agent_starts).mean(axis=0)
     ores, radii = np.asarray(layout.ore_positions), np.asarray(layout.ore_radii)
-    best = 0
-    for heading in np.linspace(0.0, 2 * np.pi, n_headings, endpoint=False):
+    passed = np.empty((n_headings, len(ores)), dtype=bool)  # heading x ore
+    for i, heading in enumerate(np.linspace(0.0, 2 * np.pi, n_headings, endpoint=False)):
         path = convoy_path(start, heading, config.max_speed, config.max_steps, config.map_size)
-        gap = np.linalg.norm(path[:, None] - ores[None], axis=-1).min(axis=0)
-        best = max(best, int((gap <= radii + reach).sum()))
-    return best
+        passed[i] = np.linalg.norm(path[:, None] - ores[None], axis=-1).min(axis=0) <= radii + reach
+    if convoys == 1:
+        return int(passed.sum(axis=1).max())
+    return int((passed[:, None] | passed[None]).sum(axis=-1).max())
 
 
 def main() -> None:
@@ -49,11 +53,13 @@ def main() -> None:
     parser.add_argument("--preset", default="c3")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--reach", type=float, nargs="+", default=[0.0, 6.0, 12.0])
+    parser.add_argument("--convoys", type=int, choices=(1, 2), default=1, help="straight convoys the team splits into")
     args = parser.parse_args()
     n_ores = make_config(args.preset).n_ores
     for reach in args.reach:
-        counts = [ores_passed(args.preset, seed, reach) for seed in args.seeds]
-        print(f"reach {reach:4.1f}: ores passed by the best heading, layouts {args.seeds}: {counts} of {n_ores} "
+        counts = [ores_passed(args.preset, seed, reach, args.convoys) for seed in args.seeds]
+        headings = "heading" if args.convoys == 1 else f"{args.convoys} headings"
+        print(f"reach {reach:4.1f}: ores passed by the best {headings}, layouts {args.seeds}: {counts} of {n_ores} "
               f"(mean {100 * np.mean(counts) / n_ores:.0f} %)")
 
 
