@@ -29,6 +29,8 @@ from moiim.sampling import STRATEGIES as SAMPLING_STRATEGIES
 
 NESTED_CONFIGS = {"autoencoder": AutoencoderConfig, "es": ESConfig, "ddpg": DDPGConfig}
 """The fields of ``TrainConfig`` that are configs of their own."""
+COMPOSITIONS = ("sampled", "preset")
+"""``TrainConfig.composition``: slots' classes drawn from ``mu`` (the paper), or the env preset's."""
 
 
 def _fail(name: str, value: Any, allowed: str) -> None:
@@ -128,6 +130,11 @@ class TrainConfig:
     """``alpha`` (paper 4.2.2)."""
     mu_entropy: float = 0.01
     """``nu``, entropy regularisation of ``mu`` (paper 4.2.2)."""
+    composition: str = "sampled"
+    """How a new team's slots get their classes: ``"sampled"``, each slot from ``Categorical(mu)`` (alg. 2, lines
+    6 and 13); ``"preset"``, the env preset's classes in every team (c1: two of each), as the baselines play it,
+    so that every team has the agents to split into ``n / c`` convoys; ``mu`` still learns and is reported, and
+    nothing draws from it. [A]"""
 
     def __post_init__(self) -> None:
         from mining_env.config import PRESETS, MiningConfig
@@ -176,6 +183,8 @@ class TrainConfig:
                 _fail(name, value, "expected a finite number >= 0")
         if self.crossover not in CROSSOVERS:
             _fail("crossover", self.crossover, f"expected one of {CROSSOVERS}")
+        if self.composition not in COMPOSITIONS:
+            _fail("composition", self.composition, f"expected one of {COMPOSITIONS}")
         if not isinstance(self.shared_class_policy, bool):
             _fail("shared_class_policy", self.shared_class_policy, "expected True or False")
         if self.sampling not in SAMPLING_STRATEGIES:

@@ -92,9 +92,12 @@ def _check_mu(mu: np.ndarray) -> np.ndarray:
 
 
 def sample_teams(n_teams: int, team_size: int, mu: np.ndarray, pools: Sequence[np.ndarray],
-                 rng: np.random.Generator, shared: bool = False) -> Teams:
+                 rng: np.random.Generator, shared: bool = False, classes: np.ndarray | None = None) -> Teams:
     """``n_teams`` teams of ``team_size`` slots: each slot draws its class from ``Categorical(mu)``, then a policy
     of that class uniformly from ``pools[class]`` (SPEC 3, alg. 2 lines 6 and 13).
+
+    ``classes`` (``team_size`` class indices) gives every team that composition instead, and no class is drawn
+    (``TrainConfig.composition="preset"``); a class it names must have a policy.
 
     ``shared=True`` draws one policy per class per team instead, and every slot of that class in the team plays
     it (parameter sharing within a class, as MARL commonly does between agents of one type).
@@ -115,7 +118,14 @@ def sample_teams(n_teams: int, team_size: int, mu: np.ndarray, pools: Sequence[n
     if available.sum() == 0:
         raise ValueError(f"no class with mu > 0 has a policy to draw: pool sizes {[len(p) for p in pools]}, "
                          f"mu={mu.tolist()}")
-    classes = rng.choice(N_CLASSES, size=(n_teams, team_size), p=available / available.sum())
+    if classes is None:
+        classes = rng.choice(N_CLASSES, size=(n_teams, team_size), p=available / available.sum())
+    else:
+        layout = np.asarray(classes, dtype=np.int64)
+        if layout.shape != (team_size,) or not np.isin(layout, np.flatnonzero([len(p) for p in pools])).all():
+            raise ValueError(f"classes={layout.tolist()} is invalid: expected {team_size} class indices whose "
+                             f"pools hold a policy (pool sizes {[len(p) for p in pools]})")
+        classes = np.broadcast_to(layout, (n_teams, team_size)).copy()
     ids = np.empty_like(classes)
     for c, pool in enumerate(pools):
         slots = classes == c

@@ -102,7 +102,11 @@ class MOIIM:
         pools = [self.registry.add(random_vectors(pool, self.generator, scale=self.config.init_scale), c, "init",
                                    self.generation) for c in range(N_CLASSES)]
         return sample_teams(n_teams, self.layout.n_agents, softmax(self.w), pools, self.rng,
-                            self.config.shared_class_policy)
+                            self.config.shared_class_policy, self._fixed_classes())
+
+    def _fixed_classes(self) -> np.ndarray | None:
+        """The preset's class of every slot where ``composition="preset"``; ``None`` where ``mu`` draws them."""
+        return np.asarray(self.layout.agent_classes) if self.config.composition == "preset" else None
 
     # -- alg. 3 ----------------------------------------------------------------------------------------------------
     def mainland_generation(self, plans: Sequence[IslandPlan] = ()):
@@ -196,7 +200,7 @@ class MOIIM:
         self.w = update_weights(self.w, self.period_credits, self.config.mu_learning_rate, self.config.mu_entropy)
         self.period_credits = np.zeros(N_CLASSES)
         self.teams = migrate(self.teams, self.config.n_elites, [island.elite.ids for island in self.islands],
-                             softmax(self.w), self.rng, self.config.shared_class_policy)
+                             softmax(self.w), self.rng, self.config.shared_class_policy, self._fixed_classes())
         self._release_unused()
         for island in self.islands:
             island.retrain(self.generator)

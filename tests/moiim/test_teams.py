@@ -66,6 +66,21 @@ def test_shared_teams_give_every_slot_of_a_class_one_policy_drawn_uniformly_per_
     assert any(len(np.unique(row[cls == 1])) > 1 for row, cls in zip(per_slot.ids, per_slot.classes))
 
 
+def test_a_fixed_composition_gives_every_team_those_classes_and_draws_no_class():
+    layout = np.array([0, 0, 1, 1, 2, 2])
+    teams = sample_teams(500, 6, np.array([0.9, 0.05, 0.05]), POOLS, np.random.default_rng(4), classes=layout)
+    assert (teams.classes == layout).all()  # whatever mu says
+    assert (_class_of(teams.ids) == teams.classes).all()
+    for c, pool in enumerate(POOLS):
+        drawn = teams.ids[teams.classes == c]
+        assert chisquare([(drawn == pid).sum() for pid in pool]).pvalue > P_MIN
+    with pytest.raises(ValueError, match=r"classes=\[0, 1\] is invalid: expected 6 class indices"):
+        sample_teams(2, 6, np.ones(3) / 3, POOLS, np.random.default_rng(0), classes=np.array([0, 1]))
+    empty = [POOLS[0], np.array([], dtype=np.int64), POOLS[2]]
+    with pytest.raises(ValueError, match=r"whose pools hold a policy \(pool sizes \[3, 0, 2\]\)"):
+        sample_teams(2, 6, np.ones(3) / 3, empty, np.random.default_rng(0), classes=layout)
+
+
 def test_policies_are_uniform_within_their_class_pool():
     teams = sample_teams(3000, 16, np.ones(3) / 3, POOLS, np.random.default_rng(1))
     for c, pool in enumerate(POOLS):

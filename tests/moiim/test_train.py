@@ -77,6 +77,20 @@ def test_immigrants_are_fresh_random_teams_at_the_end_of_every_generation():
     assert len(run.teams) == 4
 
 
+def test_a_preset_composition_holds_in_every_team_through_migrations_and_immigrants():
+    from moiim.train import MOIIM
+
+    run = MOIIM(tiny_config(immigrants=1, composition="preset"))
+    run.start()
+    preset = np.asarray(run.layout.agent_classes)
+    assert len(np.unique(preset)) == 3
+    for _ in range(4):  # two periods: two migrations
+        plans = run.plan_island_steps()
+        run.mainland_generation(plans)
+        run.island_steps(plans)
+        assert (run.teams.classes == np.sort(preset)).all()
+
+
 def test_frames_count_every_environment_step(tmp_path):
     metrics = train(tiny_config(total_frames=4 * FRAMES_PER_GENERATION), tmp_path, progress=False)
     frames = metrics["frames"].to_numpy()

@@ -56,6 +56,7 @@ def test_round_trip_through_a_dict():
     ("progress_bonus", -0.01, "progress_bonus=-0.01"),
     ("progress_bonus", float("nan"), "progress_bonus=nan"),
     ("immigrants", -1, "immigrants=-1"),
+    ("composition", "learned", "composition='learned'.*'sampled', 'preset'"),
     ("immigrants", 16, "immigrants=16.*population_size - n_elites = 15"),
 ])
 def test_bad_values_name_the_field(field, value, words):
