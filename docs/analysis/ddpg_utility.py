@@ -1,6 +1,6 @@
 """Does the islands' DDPG learn its primitive? The class utility (eq. 9) its actors earn, against references.
 
-    python docs/analysis/ddpg_utility.py RUN_DIR [RUN_DIR ...]
+    python docs/analysis/ddpg_utility.py RUN_DIR [RUN_DIR ...] [--updates 1000 3000]
 
 For each run (its checkpoint and layout), three teams of the run's preset composition play one episode on the
 float32 engine, every agent of a class playing the same policy:
@@ -10,13 +10,16 @@ float32 engine, every agent of a class playing the same policy:
   (``baselines.reactive.GreedyReactivePolicy`` with no class to follow), the scripted primitive;
 * ``random``: each class plays a fresh actor at the actor's own init.
 
+``--updates N ...``: the DDPG team again after ``N`` more updates of each island's learner on its run's buffers,
+held fixed (does the actor settle on the primitive, given more updates than the run gave it?).
+
 It prints the mean class utility per agent-step of each class in each team, and the fraction refined. Issue 10's
 acceptance check: a DDPG actor earns at least the go-to-ore policy's utility.
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +29,7 @@ import torch
 from baselines.reactive import GreedyReactivePolicy
 from mining_env.config import CLASS_NAMES, N_CLASSES, layout_for_seed
 from mining_env.engine import BatchedMiningEngine, rollout
+from moiim.buffers import TrajectoryBuffer
 from moiim.ddpg import DDPGLearner
 from moiim.policy import PolicyStack, random_vectors
 from moiim.storage import load_checkpoint
@@ -46,7 +50,7 @@ def per_class_stack(vectors: torch.Tensor, classes: torch.Tensor) -> PolicyStack
     return PolicyStack.from_vectors(vectors[classes])
 
 
-def main(run_dirs: list[str]) -> pd.DataFrame:
+def main(run_dirs: list[str], updates: list[int]) -> pd.DataFrame:
     torch.set_num_threads(1)
     rows = []
     for run_dir in map(Path, run_dirs):
@@ -56,18 +60,32 @@ def main(run_dirs: list[str]) -> pd.DataFrame:
         engine = BatchedMiningEngine(env, layout, batch_size=1)
         classes = engine.agent_classes[0]
         state = load_checkpoint(run_dir / CHECKPOINT)
-        ddpg = []
+        learners, buffers = [], []
         for island_state in state["islands"]:
             learner = DDPGLearner(config.ddpg)
             learner.load_state_dict(island_state["ddpg"])
-            ddpg.append(learner.actor_vector())
+            buffer = TrajectoryBuffer(config.buffer_capacity, env.max_steps)
+            buffer.load_state_dict(island_state["buffer"])
+            learners.append(learner)
+            buffers.append(buffer)
         teams = {
-            "ddpg": per_class_stack(torch.stack(ddpg), classes).act_teams,
             "go-to-ore": GreedyReactivePolicy(torch.zeros_like(classes)),  # class 0 follows no one
             "random": per_class_stack(random_vectors(N_CLASSES, torch.Generator().manual_seed(0)), classes).act_teams,
         }
-        for team, policy in teams.items():
-            utility, refined = class_utility(engine, policy)
+        generator, done = torch.Generator().manual_seed(0), 0
+        for total in sorted({0, *updates}):
+            for learner, buffer in zip(learners, buffers):  # more updates on the run's own buffers, frozen
+                if total > done:
+                    learner.train(buffer, learner.draw_minibatches(buffer, total - done, generator))
+            done = total
+            name = "ddpg" if total == 0 else f"ddpg +{total}"
+            teams[name] = per_class_stack(torch.stack([learner.actor_vector() for learner in learners]),
+                                          classes).act_teams
+            utility, refined = class_utility(engine, teams[name])
+            rows.append({"run": str(run_dir), "team": name, **dict(zip(CLASS_NAMES, utility.round(3))),
+                         "refined": refined})
+        for team in ("go-to-ore", "random"):
+            utility, refined = class_utility(engine, teams[team])
             rows.append({"run": str(run_dir), "team": team, **dict(zip(CLASS_NAMES, utility.round(3))),
                          "refined": refined})
     table = pd.DataFrame(rows)
@@ -76,4 +94,9 @@ def main(run_dirs: list[str]) -> pd.DataFrame:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dirs", nargs="+")
+    parser.add_argument("--updates", type=int, nargs="*", default=[],
+                        help="also after this many more DDPG updates on the run's buffers, frozen (e.g. 1000 3000)")
+    args = parser.parse_args()
+    main(args.run_dirs, args.updates)
