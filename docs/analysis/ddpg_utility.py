@@ -68,26 +68,23 @@ def main(run_dirs: list[str], updates: list[int]) -> pd.DataFrame:
             buffer.load_state_dict(island_state["buffer"])
             learners.append(learner)
             buffers.append(buffer)
-        teams = {
-            "go-to-ore": GreedyReactivePolicy(torch.zeros_like(classes)),  # class 0 follows no one
-            "random": per_class_stack(random_vectors(N_CLASSES, torch.Generator().manual_seed(0)), classes).act_teams,
-        }
+
+        def measure(team: str, policy) -> None:
+            utility, refined = class_utility(engine, policy)
+            rows.append({"run": str(run_dir), "team": team, **dict(zip(CLASS_NAMES, utility.round(3))),
+                         "refined": refined})
+
         generator, done = torch.Generator().manual_seed(0), 0
         for total in sorted({0, *updates}):
             for learner, buffer in zip(learners, buffers):  # more updates on the run's own buffers, frozen
                 if total > done:
                     learner.train(buffer, learner.draw_minibatches(buffer, total - done, generator))
             done = total
-            name = "ddpg" if total == 0 else f"ddpg +{total}"
-            teams[name] = per_class_stack(torch.stack([learner.actor_vector() for learner in learners]),
-                                          classes).act_teams
-            utility, refined = class_utility(engine, teams[name])
-            rows.append({"run": str(run_dir), "team": name, **dict(zip(CLASS_NAMES, utility.round(3))),
-                         "refined": refined})
-        for team in ("go-to-ore", "random"):
-            utility, refined = class_utility(engine, teams[team])
-            rows.append({"run": str(run_dir), "team": team, **dict(zip(CLASS_NAMES, utility.round(3))),
-                         "refined": refined})
+            actors = torch.stack([learner.actor_vector() for learner in learners])
+            measure("ddpg" if total == 0 else f"ddpg +{total}", per_class_stack(actors, classes).act_teams)
+        measure("go-to-ore", GreedyReactivePolicy(torch.zeros_like(classes)))  # class 0 follows no one
+        measure("random", per_class_stack(random_vectors(N_CLASSES, torch.Generator().manual_seed(0)),
+                                          classes).act_teams)
     table = pd.DataFrame(rows)
     print(table.to_string(index=False))
     return table
