@@ -80,15 +80,23 @@ def test_immigrants_are_fresh_random_teams_at_the_end_of_every_generation():
 def test_a_preset_composition_holds_in_every_team_through_migrations_and_immigrants():
     from moiim.train import MOIIM
 
-    run = MOIIM(tiny_config(immigrants=1, composition="preset"))
+    config = tiny_config(immigrants=1, composition="preset")
+    run = MOIIM(config)
     run.start()
     preset = np.asarray(run.layout.agent_classes)
     assert len(np.unique(preset)) == 3
-    for _ in range(4):  # two periods: two migrations
+    assert (run.teams.classes == preset).all()
+    migrations = 0
+    for _ in range(4):
         plans = run.plan_island_steps()
-        run.mainland_generation(plans)
+        generation = run.mainland_generation(plans)
+        assert (run.teams.classes == preset).all()  # children and immigrants
         run.island_steps(plans)
-        assert (run.teams.classes == np.sort(preset)).all()
+        if (run.generation - 1) % config.migration_period == 0:
+            run.end_period(generation)
+            migrations += 1
+            assert (run.teams.classes == preset).all()  # migrants
+    assert migrations == 2
 
 
 def test_frames_count_every_environment_step(tmp_path):
