@@ -24,11 +24,10 @@ from typing import Sequence
 
 import torch
 
-from mining_env.config import N_CLASSES, Layout, MiningConfig
+from mining_env.config import N_CLASSES, QUADRANT_HEADINGS, Layout, MiningConfig
 from mining_env.engine import BatchedMiningEngine, Rollout, rollout
 
-QUADRANT_DIRECTIONS = torch.tensor([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
-"""The move of full speed toward the middle of each sensor quadrant (0: +x +y, 1: -x +y, 2: -x -y, 3: +x -y)."""
+QUADRANT_DIRECTIONS = torch.tensor(QUADRANT_HEADINGS)
 
 
 class GreedyReactivePolicy:

@@ -31,6 +31,9 @@ OBS_DIM = 20
 """12 agent densities (class-major, quadrant-minor) then 8 ore densities (type-major, quadrant-minor)."""
 ACT_DIM = 3
 """``(dx, dy, work)``."""
+QUADRANT_HEADINGS: tuple[tuple[float, float], ...] = ((1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0))
+"""The move ``(dx, dy)`` of full speed toward the middle of each sensor quadrant (0: +x +y, 1: -x +y, 2: -x -y,
+3: +x -y)."""
 N_CLASSES = len(CLASS_NAMES)
 N_OBJECTIVES = 2
 

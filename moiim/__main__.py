@@ -50,18 +50,33 @@ NOT_SETTABLE = {"env_preset": "--preset", "env_overrides": "--env", "seed": "--s
 
 
 def _settings(parser: argparse.ArgumentParser, pairs: list[tuple[str, object]]) -> dict:
-    """The ``--set`` overrides as a dict; a field with its own flag, or a nested config, is a usage error."""
+    """The ``--set`` overrides as a dict, ``NESTED.FIELD`` ones (``ddpg.action_l2``) gathered into a dict per
+    nested config; a field with its own flag, or a whole nested config, is a usage error."""
     fields = [field.name for field in dataclasses.fields(TrainConfig)]
-    for name, _ in pairs:
+    settings: dict = {}
+    for name, value in pairs:
+        outer, dot, inner = name.partition(".")
+        if dot:
+            kind = NESTED_CONFIGS.get(outer)
+            if kind is None:
+                parser.error(f"--set {name}: {outer!r} is not a nested config; allowed: "
+                             f"{', '.join(NESTED_CONFIGS)}")
+            allowed = [field.name for field in dataclasses.fields(kind)]
+            if inner not in allowed:
+                parser.error(f"--set {name}: not a field of {kind.__name__}; allowed: {', '.join(allowed)}")
+            settings.setdefault(outer, {})[inner] = value
+            continue
         if name not in fields:
             settable = [f for f in fields if f not in NOT_SETTABLE and f not in NESTED_CONFIGS]
-            parser.error(f"--set {name}: not a field of TrainConfig; allowed: {', '.join(settable)}")
+            parser.error(f"--set {name}: not a field of TrainConfig; allowed: {', '.join(settable)} "
+                         f"(and NESTED.FIELD for {', '.join(NESTED_CONFIGS)})")
         if name in NOT_SETTABLE:
             parser.error(f"--set {name}: use {NOT_SETTABLE[name]}")
         if name in NESTED_CONFIGS:
-            parser.error(f"--set {name}: a nested config ({NESTED_CONFIGS[name].__name__}); choose a preset that "
-                         "sets it")
-    return dict(pairs)
+            parser.error(f"--set {name}: a nested config ({NESTED_CONFIGS[name].__name__}); set its fields "
+                         f"one by one, e.g. --set {name}.FIELD=VALUE")
+        settings[name] = value
+    return settings
 
 
 def _with_env(parser: argparse.ArgumentParser, config, env: list[tuple[str, object]]):
@@ -73,7 +88,9 @@ def _with_env(parser: argparse.ArgumentParser, config, env: list[tuple[str, obje
 def _validated(parser: argparse.ArgumentParser, config, changes: dict):
     """``config`` with ``changes``; a value ``TrainConfig`` rejects is a usage error naming its field."""
     try:
-        return config.replace(**changes)
+        nested = {name: dataclasses.replace(getattr(config, name), **fields) for name, fields in changes.items()
+                  if name in NESTED_CONFIGS}
+        return config.replace(**{**changes, **nested})
     except ValueError as error:
         parser.error(str(error))
 
@@ -91,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--env", type=parse_env_override, action="append", default=[], metavar="FIELD=VALUE",
                      help="override a field of the environment's config (repeatable), e.g. presence_only=true")
     run.add_argument("--set", type=parse_config_override, action="append", default=[], metavar="FIELD=VALUE",
-                     help="override a field of the preset's TrainConfig (repeatable), e.g. progress_bonus=0.01")
+                     help="override a field of the preset's TrainConfig (repeatable), e.g. progress_bonus=0.01, or "
+                          "of a nested config, e.g. ddpg.action_l2=1")
     run.add_argument("--out", type=Path, required=True, help="run directory")
     run.add_argument("--resume", action="store_true",
                      help="continue the run in --out from its last checkpoint (--frames may extend it); "

@@ -27,6 +27,8 @@ not see the time cannot tell the last step from any other, so the value is boots
 Gymnasium's truncation semantics ask (``end_is_terminal=True`` stops the backup at ``t = T - 1`` instead).
 No target policy smoothing, clipped double Q or delayed actor updates: those are TD3.
 
+``action_l2`` (0 by default) adds a penalty on the actor's squared actions, as the DDPG of HER does.
+
 Defaults [A] (the paper gives none): ``gamma = 0.95`` (a horizon of about 20 steps: an agent at full speed
 crosses the map in 20 steps, and an episode is 50, so a longer horizon would mostly value states past the end);
 ``tau = 0.005``, Adam ``lr = 3e-4`` for both networks and minibatches of 256 (CleanRL's DDPG).
@@ -83,6 +85,12 @@ class DDPGConfig:
     end_is_terminal: bool = False
     """Stop the backup at ``t = T - 1`` (the last step's target is ``u`` alone) instead of bootstrapping
     through the truncation."""
+    action_l2: float = 0.0
+    """Weight of a penalty on the actor's squared actions: ``actor loss = -Q(s, pi(s)) + action_l2 *
+    mean(pi(s)^2)``, the ``action_l2`` of the DDPG of Andrychowicz et al. 2017 (HER), which uses 1. It keeps the
+    ``tanh`` from running to its flat ends, where the gradient vanishes and an actor stays once there: trained
+    on the mainland's buffers, an actor without it ends as one constant, saturated heading
+    (``moiim.diagnostics.toward_ore``). 0: the original DDPG."""
 
     def __post_init__(self) -> None:
         _check("gamma", self.gamma, _is_number(self.gamma) and 0 <= self.gamma < 1, "expected a number in [0, 1)")
@@ -99,6 +107,8 @@ class DDPGConfig:
         object.__setattr__(self, "critic_hidden", hidden)
         _check("end_is_terminal", self.end_is_terminal, isinstance(self.end_is_terminal, bool),
                "expected True or False")
+        _check("action_l2", self.action_l2, _is_number(self.action_l2) and self.action_l2 >= 0,
+               "expected a finite number >= 0")
 
 
 class Critic(nn.Module):
@@ -195,7 +205,10 @@ class DDPGLearner:
             critic_loss.backward()
             self.critic_optimizer.step()
 
-            actor_loss = -self.critic(obs, self.actor(obs)).mean()
+            action = self.actor(obs)
+            actor_loss = -self.critic(obs, action).mean()
+            if cfg.action_l2:
+                actor_loss = actor_loss + cfg.action_l2 * action.pow(2).mean()
             self.actor_optimizer.zero_grad()
             actor_loss.backward()  # also fills the critic's grads; the critic's next zero_grad clears them
             self.actor_optimizer.step()

@@ -18,6 +18,7 @@ Nothing here draws from the run's random streams or counts frames: the measureme
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any, Sequence
@@ -26,13 +27,14 @@ import numpy as np
 import pandas as pd
 import torch
 
+from mining_env.config import QUADRANT_HEADINGS
 from moiim.policy import PolicyStack
 from moiim.registry import ISLAND_ORIGINS, ORIGINS, PolicyRegistry
 from moiim.teams import Teams
 
 ISLAND_COLUMNS = ("frames", "generation", "class", "es_parent", "es_product", "ddpg_product", "es_latent_distance",
                   "es_action_change", "mutation_action_change", "novelty_parent", "novelty_es", "utility_es",
-                  "utility_ddpg")
+                  "utility_ddpg", "ddpg_toward_ore", "ddpg_saturation")
 """The columns of ``islands.csv`` (so that a run with no period end yet still writes its header)."""
 BEST_TEAM_COLUMNS = ("generation", "frames", "refined_fraction", "phi0_norm", "phi1_norm",
                      *(f"slots_{origin}" for origin in ORIGINS), "slots_island_lineage")
@@ -40,6 +42,12 @@ BEST_TEAM_COLUMNS = ("generation", "frames", "refined_fraction", "phi0_norm", "p
 
 PROBE_STATES = 1000
 """States of the island's newest buffer trajectories on which actions are compared."""
+ORE_PROBE_STATES = 5000
+"""States of the newest trajectories among which :func:`toward_ore` looks for those that sense ore."""
+MIN_QUADRANT_STATES = 10
+"""States that :func:`toward_ore` needs in a quadrant to score it."""
+SATURATED = 0.99
+"""An action component beyond this in absolute value is saturated (the actor's ``tanh`` is flat there)."""
 
 
 def action_change(vectors: torch.Tensor, reference: torch.Tensor, states: torch.Tensor) -> np.ndarray:
@@ -48,6 +56,26 @@ def action_change(vectors: torch.Tensor, reference: torch.Tensor, states: torch.
     stack = PolicyStack.from_vectors(torch.cat([reference.unsqueeze(0), vectors]).to(states.dtype))
     actions = stack(states.unsqueeze(0).expand(len(stack), -1, -1))
     return (actions[1:] - actions[:1]).abs().mean(dim=(1, 2)).cpu().double().numpy()
+
+
+def toward_ore(vector: torch.Tensor, states: torch.Tensor) -> tuple[float, float]:
+    """Whether the actor ``vector (D,)`` goes to the ore it senses, and how saturated its actions are.
+
+    Of ``states (N, 20)``, those that sense ore are grouped by the quadrant of the densest ore (iron and calcite
+    summed); in each quadrant with at least :data:`MIN_QUADRANT_STATES` of them, the share where the actor's move
+    heads into that quadrant (the signs of ``dx`` and ``dy`` both right). Returns the mean of those shares, NaN
+    if no quadrant has enough states, and the share of all action components on ``states`` beyond
+    :data:`SATURATED`. The scripted go-to-ore policy scores 1; an actor that ignores its sensors (a constant
+    heading) scores 1 / q on states sensing q quadrants, or 0: 0.25 where all four are sensed."""
+    actions = PolicyStack.from_vectors(vector.unsqueeze(0).to(states.dtype))(states.unsqueeze(0))[0]
+    saturation = float((actions.abs() > SATURATED).double().mean())
+    ore = states[:, 12:16] + states[:, 16:20]
+    sensed = (ore > 0).any(dim=1)
+    quadrant = ore[sensed].argmax(dim=1)
+    headings = torch.tensor(QUADRANT_HEADINGS, dtype=states.dtype, device=states.device)[quadrant]
+    right = (torch.sign(actions[sensed, :2]) == headings).all(dim=1).double()
+    shares = [right[quadrant == q].mean() for q in range(4) if (quadrant == q).sum() >= MIN_QUADRANT_STATES]
+    return (float(torch.stack(shares).mean()) if shares else math.nan), saturation
 
 
 def slot_shares(registry: PolicyRegistry, teams: Teams) -> dict[str, float]:
@@ -72,7 +100,8 @@ def operator_summary(run_dirs: Sequence[str | os.PathLike]) -> pd.DataFrame:
     ``novel``: share of periods whose ES product is more novel against ``A^N`` than its parent;
     ``moves``: share of periods whose ES product changes its parent's actions at least as much as one mainland
     mutation does, and ``action_ratio`` the median of the ratio; ``utility_ddpg`` and ``utility_es``: median
-    class utility per agent-step of the products in the ES team; ``elite_lineage``: the mean share of elite
+    class utility per agent-step of the products in the ES team; ``toward_ore``: the median of the DDPG
+    product's :func:`toward_ore` share (1 for the scripted go-to-ore policy); ``elite_lineage``: the mean share of elite
     slots held by island products or their descendants over the run (the same for every class of a run)."""
     rows = []
     for run_dir in map(Path, run_dirs):
@@ -84,5 +113,6 @@ def operator_summary(run_dirs: Sequence[str | os.PathLike]) -> pd.DataFrame:
                          "novel": float((period["novelty_es"] > period["novelty_parent"]).mean()),
                          "moves": float((ratio >= 1).mean()), "action_ratio": float(ratio.median()),
                          "utility_es": float(period["utility_es"].median()),
-                         "utility_ddpg": float(period["utility_ddpg"].median()), "elite_lineage": float(lineage)})
+                         "utility_ddpg": float(period["utility_ddpg"].median()),
+                         "toward_ore": float(period["ddpg_toward_ore"].median()), "elite_lineage": float(lineage)})
     return pd.DataFrame(rows)

@@ -35,7 +35,7 @@ from moiim.autoencoder import BehaviourAutoencoder
 from moiim.buffers import TrajectoryBuffer
 from moiim.config import TrainConfig
 from moiim.ddpg import DDPGLearner
-from moiim.diagnostics import PROBE_STATES, action_change
+from moiim.diagnostics import ORE_PROBE_STATES, PROBE_STATES, action_change, toward_ore
 from moiim.evaluation import TeamEvaluator
 from moiim.mainland import mutate
 from moiim.novelty_es import draw_noise, es_step, knn_novelty, perturbed
@@ -197,8 +197,10 @@ class Island:
         played = evaluator.evaluate(*self._es_teams(registry.vectors(ids)), record=True).rollout
         next_obs, actions, utility, frames = self._in_es_team(played)
         self.observe(ids, next_obs, actions)
+        heads_to_ore, saturation = toward_ore(self.ddpg.actor_vector(), self.buffer.recent_states(ORE_PROBE_STATES))
         diagnostics = {**self._diagnose(int(es_id[0]), generation), "ddpg_product": int(ddpg_id[0]),
-                       "utility_es": float(utility[0]), "utility_ddpg": float(utility[1])}
+                       "utility_es": float(utility[0]), "utility_ddpg": float(utility[1]),
+                       "ddpg_toward_ore": heads_to_ore, "ddpg_saturation": saturation}
         for pid in ids:
             self._teams[int(pid)] = self.es_team
         self.elite.add(ids, self.describe)

@@ -107,10 +107,31 @@ def test_the_end_flag_stops_the_backup_only_when_asked(end_is_terminal, expected
     assert stats.q_mean == pytest.approx(expected_q, abs=0.25)
 
 
+def test_the_action_penalty_pulls_the_actor_off_saturation_where_the_critic_is_flat():
+    """Where the utility does not depend on the action, the critic's slope in the action is noise, and the
+    actor follows it to one end of its tanh; with ``action_l2`` it settles near 0 instead."""
+    g = torch.Generator().manual_seed(0)
+    n = 200
+    buffer = TrajectoryBuffer(capacity=n, horizon=1)
+    buffer.add(torch.rand(n, 1, 20, generator=g), torch.rand(n, 1, 3, generator=g) * 2 - 1,
+               torch.rand(n, 1, 20, generator=g), torch.ones(n, 1))
+    start = random_vectors(1, torch.Generator().manual_seed(0))[0]
+    obs = torch.rand(100, 20, generator=g)
+    sizes = {}
+    for action_l2 in (0.0, 1.0):
+        learner = DDPGLearner(DDPGConfig(action_l2=action_l2, actor_lr=1e-3), seed=0)
+        vector, _ = learner.train(buffer, learner.draw_minibatches(buffer, 300, torch.Generator().manual_seed(0)),
+                                  start_from=start)
+        with torch.no_grad():
+            sizes[action_l2] = vector_to_actor(vector)(obs).abs().mean().item()
+    assert sizes[0.0] > 0.5 and sizes[1.0] < 0.1, sizes
+
+
 @pytest.mark.parametrize("changes, field", [({"gamma": 1.0}, "gamma"), ({"tau": 0.0}, "tau"),
                                             ({"actor_lr": -1e-3}, "actor_lr"), ({"batch_size": 0}, "batch_size"),
                                             ({"critic_hidden": (64, 0)}, "critic_hidden"),
-                                            ({"end_is_terminal": 1}, "end_is_terminal")])
+                                            ({"end_is_terminal": 1}, "end_is_terminal"),
+                                            ({"action_l2": -1.0}, "action_l2")])
 def test_bad_config_is_refused_with_the_field_named(changes, field):
     with pytest.raises(ValueError, match=f"DDPGConfig.{field}"):
         DDPGConfig(**changes)

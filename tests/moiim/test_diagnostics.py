@@ -6,9 +6,10 @@ import numpy as np
 import pandas as pd
 import torch
 
-from moiim.diagnostics import (BEST_TEAM_COLUMNS, ISLAND_COLUMNS, action_change, operator_summary, slot_shares,
-                               team_origins)
-from moiim.policy import n_parameters
+from mining_env.config import QUADRANT_HEADINGS
+from moiim.diagnostics import (BEST_TEAM_COLUMNS, ISLAND_COLUMNS, MIN_QUADRANT_STATES, action_change,
+                               operator_summary, slot_shares, team_origins, toward_ore)
+from moiim.policy import Actor, actor_to_vector, n_parameters
 from moiim.registry import PolicyRegistry
 from moiim.teams import Teams
 
@@ -28,6 +29,49 @@ def test_action_change_is_the_mean_absolute_difference_of_actions():
     change = action_change(others, reference, states)
     assert change[0] == 0.0
     assert math.isclose(change[1], (0.3 + 0.6 + 0.9) / 3, rel_tol=1e-5)
+
+
+def go_to_ore_actor():
+    """Flat weights of an actor that heads for whichever ore quadrant it senses: the first hidden unit of each
+    quadrant adds its iron and calcite sensors, the next layers pass it on (ReLU of a non-negative number), and
+    the output moves toward the quadrant's middle, saturated."""
+    actor = Actor()
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.zero_()
+        first, *middle, last = [m for m in actor.net if isinstance(m, torch.nn.Linear)]
+        for q in range(4):
+            first.weight[q, 12 + q] = first.weight[q, 16 + q] = 1.0
+            for layer in middle:
+                layer.weight[q, q] = 1.0
+            last.weight[:2, q] = 100.0 * torch.tensor(QUADRANT_HEADINGS[q])
+    return actor_to_vector(actor)
+
+
+def ore_states(quadrants, per_quadrant, generator):
+    """``per_quadrant`` states for each of ``quadrants``, each sensing ore (iron or calcite) there only, with
+    random agent sensors."""
+    states = torch.rand(len(quadrants) * per_quadrant, 20, generator=generator)
+    states[:, 12:] = 0
+    for i, q in enumerate(quadrants):
+        rows = slice(i * per_quadrant, (i + 1) * per_quadrant)
+        states[rows, 12 + q + 4 * (i % 2)] = 0.5 + torch.rand(per_quadrant, generator=generator)
+    return states
+
+
+def test_toward_ore_scores_the_go_to_ore_primitive_one_and_a_constant_heading_one_over_the_quadrants():
+    generator = torch.Generator().manual_seed(0)
+    everywhere = ore_states([0, 1, 2, 3], MIN_QUADRANT_STATES, generator)
+    nothing = everywhere.clone()
+    nothing[:, 12:] = 0
+    states = torch.cat([everywhere, nothing])  # states that sense no ore do not count
+    assert toward_ore(go_to_ore_actor(), states) == (1.0, 1 / 3)  # dx, dy saturated on the ore states (half)
+    assert toward_ore(constant_actor([0.5, -0.5, 0.0]), states) == (0.25, 0.0)  # right in quadrant 3 only
+    assert toward_ore(constant_actor([-0.9999, 0.9999, 0.0]), states) == (0.25, 2 / 3)
+    two = ore_states([1, 3], MIN_QUADRANT_STATES, generator)
+    assert toward_ore(constant_actor([0.5, -0.5, 0.0]), two)[0] == 0.5
+    sparse = ore_states([0, 2], MIN_QUADRANT_STATES - 1, generator)  # too few states in any quadrant
+    assert math.isnan(toward_ore(go_to_ore_actor(), sparse)[0])
 
 
 def test_slot_shares_and_team_origins_count_slots_by_where_their_policy_came_from():
@@ -59,6 +103,8 @@ def test_a_run_writes_its_island_diagnostics_and_best_teams(tmp_path, capsys):
                         "utility_ddpg"]]
     assert np.isfinite(measured.to_numpy()).all() and (measured.to_numpy() >= 0).all()
     assert (islands["es_action_change"] > 0).all()  # an ES product acts differently from its parent
+    for share in ("ddpg_toward_ore", "ddpg_saturation"):
+        assert islands[share].dropna().between(0, 1).all()
     assert ((0 <= metrics["elite_slots_island"]) & (metrics["elite_slots_island"]
                                                     <= metrics["elite_slots_island_lineage"])).all()
     assert metrics["elite_slots_island_lineage"].max() <= 1
@@ -74,6 +120,8 @@ def test_a_run_writes_its_island_diagnostics_and_best_teams(tmp_path, capsys):
     assert (summary["periods"] == len(periods)).all()
     for share in ("novel", "moves"):
         assert summary[share].between(0, 1).all()
+    assert summary["toward_ore"].iloc[0] == islands.loc[islands["class"] == "rover", "ddpg_toward_ore"].median() \
+        or summary["toward_ore"].isna().iloc[0]
     rover = islands[islands["class"] == "rover"]
     assert summary["moves"].iloc[0] == (rover["es_action_change"] >= rover["mutation_action_change"]).mean()
 

@@ -269,16 +269,21 @@ def test_cli_set_overrides_a_config_field_refuses_the_others_and_is_kept_on_resu
     for bad, words in ((["--set", "no_such_field=1"], "not a field of TrainConfig; allowed: population_size"),
                        (["--set", "seed=3"], "--set seed: use --seed"),
                        (["--set", "es=3"], "a nested config (ESConfig)"),
-                       (["--set", "progress_bonus=-1"], "progress_bonus=-1 is invalid")):
+                       (["--set", "progress_bonus=-1"], "progress_bonus=-1 is invalid"),
+                       (["--set", "ddpg.no_such=1"], "not a field of DDPGConfig; allowed: gamma"),
+                       (["--set", "nope.gamma=1"], "'nope' is not a nested config"),
+                       (["--set", "ddpg.action_l2=-1"], "DDPGConfig.action_l2=-1")):
         with pytest.raises(SystemExit) as stop:
             main(["train", "--out", str(tmp_path / "new"), *bad])
         assert stop.value.code == 2 and words in capsys.readouterr().err
     run = tmp_path / "run"
     args = ["train", "--preset", "paper-c1", "--set", "progress_bonus=0.01", "--set", "population_size=4",
-            "--set", "n_elites=1", "--out", str(run), "--frames", "200", "--quiet"]
+            "--set", "n_elites=1", "--set", "ddpg.action_l2=0.5", "--set", "ddpg.gamma=0.9", "--out", str(run),
+            "--frames", "200", "--quiet"]
     assert main(args) == 0
     config = load_config(run)
     assert (config.progress_bonus, config.population_size, config.env_preset) == (0.01, 4, "c1")
+    assert config.ddpg == DDPGConfig(action_l2=0.5, gamma=0.9)  # the nested fields set, the others kept
     assert main([*args, "--resume", "--frames", "400"]) == 0  # the same --set is no conflict
     with pytest.raises(SystemExit) as stop:
         main(["train", "--out", str(run), "--resume", "--set", "progress_bonus=0.02"])
