@@ -101,7 +101,8 @@ def operator_summary(run_dirs: Sequence[str | os.PathLike]) -> pd.DataFrame:
     ``moves``: share of periods whose ES product changes its parent's actions at least as much as one mainland
     mutation does, and ``action_ratio`` the median of the ratio; ``utility_ddpg`` and ``utility_es``: median
     class utility per agent-step of the products in the ES team; ``toward_ore``: the median of the DDPG
-    product's :func:`toward_ore` share (1 for the scripted go-to-ore policy); ``elite_lineage``: the mean share of elite
+    product's :func:`toward_ore` share (1 for the scripted go-to-ore policy; NaN for runs written before it was
+    measured); ``elite_lineage``: the mean share of elite
     slots held by island products or their descendants over the run (the same for every class of a run)."""
     rows = []
     for run_dir in map(Path, run_dirs):
@@ -114,5 +115,6 @@ def operator_summary(run_dirs: Sequence[str | os.PathLike]) -> pd.DataFrame:
                          "moves": float((ratio >= 1).mean()), "action_ratio": float(ratio.median()),
                          "utility_es": float(period["utility_es"].median()),
                          "utility_ddpg": float(period["utility_ddpg"].median()),
-                         "toward_ore": float(period["ddpg_toward_ore"].median()), "elite_lineage": float(lineage)})
+                         "toward_ore": float(period.get("ddpg_toward_ore", pd.Series(math.nan)).median()),
+                         "elite_lineage": float(lineage)})
     return pd.DataFrame(rows)
