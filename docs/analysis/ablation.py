@@ -20,7 +20,7 @@ from pathlib import Path
 import pandas as pd
 
 from leaderboard.score import best_refined_within
-from moiim.config import PRESETS, RUN_CONTROL_FIELDS
+from moiim.config import NESTED_CONFIGS, PRESETS, RUN_CONTROL_FIELDS
 from moiim.storage import write_csv_atomic
 from moiim.train import load_config
 
@@ -37,7 +37,9 @@ def changes(config) -> tuple[str, str]:
         theirs = {k: v for k, v in preset.to_dict().items() if k not in RUN_FIELDS}
         if theirs["env_preset"] != mine["env_preset"]:
             continue
-        differ = [f"{k}={mine[k]}" for k in mine if mine[k] != theirs[k]]
+        differ = [f"{k}={mine[k]}" for k in mine if k not in NESTED_CONFIGS and mine[k] != theirs[k]]
+        differ += [f"{k}.{field}={value}" for k in NESTED_CONFIGS for field, value in mine[k].items()
+                   if value != theirs[k][field]]  # a nested config's changed fields, not its whole dict
         if best is None or len(differ) < len(best[1]):
             best = (name, differ)
     return best[0], " ".join(best[1])
