@@ -49,14 +49,17 @@ def _front_axes(ax: plt.Axes, front: pd.DataFrame, label: str | None = None, **s
 def plot_run(run_dir: str | os.PathLike, title: str | None = None) -> Path:
     """Write ``run_dir/training.png`` from ``metrics.csv`` (and ``pareto_front.csv`` where it exists); a run with
     island diagnostics (``islands.csv``, ``moiim.diagnostics``) gets a second row: the share of elite slots the
-    islands' policies hold, and how far ES products move from their parents."""
+    islands' policies hold, how far ES products move from their parents, and whether the DDPG products head for
+    the ore they sense (where the run measured it)."""
     run_dir = Path(run_dir)
     metrics = pd.read_csv(run_dir / "metrics.csv")
     islands_path = run_dir / "islands.csv"
     islands = pd.read_csv(islands_path) if islands_path.exists() else pd.DataFrame()
-    rows = 2 if len(islands) else 1
-    fig, axes = plt.subplots(rows, 2, figsize=(10, 4 * rows), squeeze=False)
-    (curve, front_ax) = axes[0]
+    layout = [["curve"] * 3 + ["front"] * 3]
+    if len(islands):
+        layout.append(["share"] * 2 + ["change"] * 2 + ["toward"] * 2)
+    fig, axes = plt.subplot_mosaic(layout, figsize=(14, 4.5 * len(layout)), layout="constrained")
+    curve, front_ax = axes["curve"], axes["front"]
     curve.plot(metrics["frames"], 100 * metrics["best_refined_fraction"], color="C0")
     curve.set_xlabel("frames (environment steps)")
     curve.set_ylabel("ores refined by the best team (%)")
@@ -68,13 +71,13 @@ def plot_run(run_dir: str | os.PathLike, title: str | None = None) -> Path:
     front_ax.set_title(f"Pareto front (hypervolume {metrics['hypervolume'].iloc[-1]:.3f})")
     front_ax.grid(alpha=0.3)
     if len(islands):
-        _island_axes(axes[1], metrics, islands)
+        _island_axes((axes["share"], axes["change"], axes["toward"]), metrics, islands)
     fig.suptitle(title or run_dir.name)
     return _save(fig, run_dir / "training.png")
 
 
 def _island_axes(axes: Sequence[plt.Axes], metrics: pd.DataFrame, islands: pd.DataFrame) -> None:
-    share, change = axes
+    share, change, toward = axes
     for column, label in (("elite_slots_island", "island products"),
                           ("elite_slots_island_lineage", "island products and descendants")):
         if column in metrics:
@@ -93,6 +96,17 @@ def _island_axes(axes: Sequence[plt.Axes], metrics: pd.DataFrame, islands: pd.Da
     change.set_ylabel("mean |action change| from the parent")
     change.legend(fontsize="x-small", ncol=2)
     change.grid(alpha=0.3)
+    if "ddpg_toward_ore" in islands:  # runs from before it was measured have no such column
+        for i, (name, rows) in enumerate(islands.groupby("class", sort=False)):
+            toward.plot(rows["frames"], rows["ddpg_toward_ore"], color=f"C{i}", label=name)
+        toward.axhline(0.25, color="grey", ls=":", label="a constant heading")
+        toward.legend(fontsize="x-small")
+    else:
+        toward.text(0.5, 0.5, "not measured in this run", ha="center", transform=toward.transAxes)
+    toward.set_xlabel("frames (environment steps)")
+    toward.set_ylabel("DDPG product: heads for sensed ore")
+    toward.set_ylim(0, 1.02)
+    toward.grid(alpha=0.3)
 
 
 def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.PathLike, title: str = "") -> Path:
