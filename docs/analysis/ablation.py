@@ -24,7 +24,7 @@ from moiim.config import NESTED_CONFIGS, PRESETS, RUN_CONTROL_FIELDS
 from moiim.storage import write_csv_atomic
 from moiim.train import load_config
 
-BUDGETS = (500_000, 1_500_000)
+BUDGETS = (500_000, 1_500_000, 3_000_000)
 RUN_FIELDS = {"seed", "device", *RUN_CONTROL_FIELDS}
 """Fields that say how a run is run, not what is learnt: never a variant's change."""
 
