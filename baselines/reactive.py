@@ -24,7 +24,7 @@ from typing import Sequence
 
 import torch
 
-from mining_env.config import N_CLASSES, QUADRANT_HEADINGS, Layout, MiningConfig
+from mining_env.config import N_CLASSES, QUADRANT_HEADINGS, Layout, MiningConfig, ore_density
 from mining_env.engine import BatchedMiningEngine, Rollout, rollout
 
 QUADRANT_DIRECTIONS = torch.tensor(QUADRANT_HEADINGS)
@@ -51,7 +51,7 @@ class GreedyReactivePolicy:
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         batch, n_agents = obs.shape[:2]
-        ore_seen, to_ore = _densest(obs[..., 12:16] + obs[..., 16:20], self.settle_density)
+        ore_seen, to_ore = _densest(ore_density(obs), self.settle_density)
         agents = obs[..., :12].reshape(batch, n_agents, N_CLASSES, 4)
         leader = self.leader.to(obs.device).expand(batch, n_agents)
         leader_density = torch.gather(agents, 2, leader.clamp(min=0)[..., None, None].expand(-1, -1, 1, 4))[:, :, 0]

@@ -37,6 +37,12 @@ QUADRANT_HEADINGS: tuple[tuple[float, float], ...] = ((1.0, 1.0), (-1.0, 1.0), (
 N_CLASSES = len(CLASS_NAMES)
 N_OBJECTIVES = 2
 
+
+def ore_density(obs):
+    """``obs (..., 20) -> (..., 4)``: the ore sensors of each quadrant, iron and calcite summed (numpy or torch)."""
+    return obs[..., 12:16] + obs[..., 16:20]
+
+
 _REWARD_MODES = ("sparse", "increments")
 MIN_DISTANCE_FLOOR = 1e-3
 """The smallest ``distance_floor``: a sensor then reads at most 1000 per agent and 1000 ``v_k`` per ore, so the

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from mining_env.config import QUADRANT_HEADINGS
+from mining_env.config import QUADRANT_HEADINGS, ore_density
 from moiim.policy import PolicyStack
 from moiim.registry import ISLAND_ORIGINS, ORIGINS, PolicyRegistry
 from moiim.teams import Teams
@@ -69,7 +69,7 @@ def toward_ore(vector: torch.Tensor, states: torch.Tensor) -> tuple[float, float
     heading) scores 1 / q on states sensing q quadrants, or 0: 0.25 where all four are sensed."""
     actions = PolicyStack.from_vectors(vector.unsqueeze(0).to(states.dtype))(states.unsqueeze(0))[0]
     saturation = float((actions.abs() > SATURATED).double().mean())
-    ore = states[:, 12:16] + states[:, 16:20]
+    ore = ore_density(states)
     sensed = (ore > 0).any(dim=1)
     quadrant = ore[sensed].argmax(dim=1)
     headings = torch.tensor(QUADRANT_HEADINGS, dtype=states.dtype, device=states.device)[quadrant]

@@ -191,13 +191,14 @@ class Island:
         archives. Returns their ids, the frames used and the period's diagnostics (``moiim.diagnostics``)."""
         es_id = registry.add(self.es_theta, self.cls, "es", generation, [[self.es_parent]])
         ddpg_parents = [[self.last_ddpg_id]] if self.last_ddpg_id >= 0 else [[]]
-        ddpg_id = registry.add(self.ddpg.actor_vector(), self.cls, "ddpg", generation, ddpg_parents)
+        ddpg_theta = self.ddpg.actor_vector()
+        ddpg_id = registry.add(ddpg_theta, self.cls, "ddpg", generation, ddpg_parents)
         self.last_ddpg_id = int(ddpg_id[0])
         ids = np.concatenate([es_id, ddpg_id])
         played = evaluator.evaluate(*self._es_teams(registry.vectors(ids)), record=True).rollout
         next_obs, actions, utility, frames = self._in_es_team(played)
         self.observe(ids, next_obs, actions)
-        heads_to_ore, saturation = toward_ore(self.ddpg.actor_vector(), self.buffer.recent_states(ORE_PROBE_STATES))
+        heads_to_ore, saturation = toward_ore(ddpg_theta, self.buffer.recent_states(ORE_PROBE_STATES))
         diagnostics = {**self._diagnose(int(es_id[0]), generation), "ddpg_product": int(ddpg_id[0]),
                        "utility_es": float(utility[0]), "utility_ddpg": float(utility[1]),
                        "ddpg_toward_ore": heads_to_ore, "ddpg_saturation": saturation}
