@@ -241,7 +241,12 @@ RUN_CONTROL_FIELDS = ("total_frames", "checkpoint_every", "checkpoint_minutes")
 the same generations whatever these are."""
 
 _SHARED = dict(shared_class_policy=True, crossover="team", init_scale=10.0)
-_TUNED = dict(_SHARED, es=ESConfig(population=8, sigma=0.2, lr=0.02, update="ranked", noise_scale="layer"))
+_LEARNING = dict(immigrants=5, progress_bonus=0.01, ddpg=DDPGConfig(action_l2=1.0))
+"""What ``tuned-*`` adds to its base: the three options that lifted the best team found in the 5-seed ablation
+of ``docs/ablation.csv`` (README, "Where the mainland stalls" and "What DDPG learns from")."""
+_TUNED_BASE = {"c1": "paper"}
+"""``tuned-*``'s base where it is not ``shared-*``: on ``c1`` two convoys of a class need two headings, which
+one policy per class cannot play, and ``paper-c1`` with the options beats ``shared-c1``."""
 
 
 def _presets() -> dict[str, TrainConfig]:
@@ -251,7 +256,8 @@ def _presets() -> dict[str, TrainConfig]:
     for env in ENV_PRESETS:  # every rung of the ladder, c1 to c4
         presets[f"paper-{env}"] = TrainConfig(env_preset=env, total_frames=1_500_000)
         presets[f"shared-{env}"] = TrainConfig(env_preset=env, total_frames=1_500_000, **_SHARED)
-        presets[f"tuned-{env}"] = TrainConfig(env_preset=env, total_frames=1_500_000, **_TUNED)
+    for env in ENV_PRESETS:
+        presets[f"tuned-{env}"] = presets[f"{_TUNED_BASE.get(env, 'shared')}-{env}"].replace(**_LEARNING)
     presets["demo"] = TrainConfig(env_preset="c3", total_frames=250_000, checkpoint_every=10)
     return presets
 
@@ -263,11 +269,10 @@ PRESETS: dict[str, TrainConfig] = _presets()
 ``shared-*``: the same, with three [A] choices that let a team meet the coupling: one policy per class per team
 (``shared_class_policy``), a crossover that hands the elite's policies on whole (``crossover="team"``), and initial
 actors that move (``init_scale=10``).
-``tuned-*``: ``shared-*`` with an NS-ES whose steps change behaviour at that weight scale: mirrored pairs and
-centred ranks (``update="ranked"``, Conti et al. 2018), ``sigma = 0.2`` in units of each layer's RMS weight
-(``noise_scale="layer"``) and ``lr = 0.02``. With ``shared-*``'s ``sigma = 0.02`` in weight units, an ES product
-moves its parent's actions less than one mainland mutation does (``python -m moiim diagnose``).
-The README's Status gives what each preset measured.
+``tuned-*``: the best learner measured here, our choices on top of the paper's method: ``shared-*`` (``paper-c1``
+on ``c1``) with random immigrants (``immigrants=5``), a selection bonus for the ore value brought through the
+stages (``progress_bonus=0.01``) and DDPG's actor kept off saturation (``ddpg.action_l2=1``). Every field stays
+the paper's otherwise. The README's ladder table gives what each preset measured against random search.
 ``demo``: ``paper-c3`` for 250 k frames, about two minutes on one core (``make demo``), checkpointed every 10
 generations so that a killed demo resumes."""
 

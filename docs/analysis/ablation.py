@@ -5,7 +5,8 @@
     python docs/analysis/ablation.py [--runs runs/ablation] [--out docs/ablation.csv] [--bases docs/moiim_ladder.csv]
 
 Reads ``RUNS/VARIANT/seedS/{config.json,metrics.csv}``. A variant's changes are read from its runs' ``config.json``
-against every ``moiim.config.PRESETS`` entry of the same rung: the preset it differs from in the fewest fields is
+against every ``moiim.config.PRESETS`` entry of the same rung but ``tuned-*`` (which is one of the variants): the
+preset it differs from in the fewest fields is
 its base, and those fields are its changes. The bases' own runs are taken from ``--bases`` (the ladder's table of
 ``docs/analysis/moiim_ladder.py``, same seeds and budgets) where they are not among the runs. Writes one row per
 variant and seed (the best refined fraction within each budget the run reached) to ``--out`` and prints, per
@@ -34,6 +35,8 @@ def changes(config) -> tuple[str, str]:
     mine = {k: v for k, v in config.to_dict().items() if k not in RUN_FIELDS}
     best = None
     for name, preset in PRESETS.items():
+        if name.startswith("tuned-"):  # a combination of the variants measured here, not a base of theirs
+            continue
         theirs = {k: v for k, v in preset.to_dict().items() if k not in RUN_FIELDS}
         if theirs["env_preset"] != mine["env_preset"]:
             continue

@@ -15,7 +15,7 @@ def test_presets_hold_the_papers_values():
 
 def test_every_rung_has_a_paper_a_shared_and_a_tuned_preset_that_differ_in_their_choices_only():
     from mining_env.config import PRESETS as ENV_PRESETS
-    from moiim.novelty_es import ESConfig
+    from moiim.ddpg import DDPGConfig
 
     assert set(PRESETS) == {f"{kind}-{env}" for kind in ("paper", "shared", "tuned") for env in ENV_PRESETS} | {"demo"}
     for c in ENV_PRESETS:
@@ -23,8 +23,8 @@ def test_every_rung_has_a_paper_a_shared_and_a_tuned_preset_that_differ_in_their
         assert paper == TrainConfig(env_preset=c, total_frames=1_500_000)
         assert shared == paper.replace(shared_class_policy=True, crossover="team", init_scale=10.0)
         assert (paper.shared_class_policy, paper.crossover, paper.init_scale) == (False, "policy", 1.0)
-        assert tuned == shared.replace(es=ESConfig(population=8, sigma=0.2, lr=0.02, update="ranked",
-                                                   noise_scale="layer"))
+        base = paper if c == "c1" else shared
+        assert tuned == base.replace(immigrants=5, progress_bonus=0.01, ddpg=DDPGConfig(action_l2=1.0))
 
 
 def test_round_trip_through_json_keeps_tuple_overrides_equal():
