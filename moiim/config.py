@@ -221,6 +221,14 @@ class TrainConfig:
         values["env_overrides"] = dict(self.env_overrides)
         return values
 
+    def learner_fields(self) -> dict[str, Any]:
+        """:meth:`to_dict` without the seed, the device and :data:`RUN_CONTROL_FIELDS`: what makes two runs
+        runs of one learner (a preset's, or an ablation's variant), whatever layout and budget they played."""
+        values = self.to_dict()
+        for name in ("seed", "device", *RUN_CONTROL_FIELDS):
+            del values[name]
+        return values
+
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> "TrainConfig":
         names = {f.name for f in dataclasses.fields(cls)}

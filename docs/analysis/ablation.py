@@ -21,23 +21,21 @@ from pathlib import Path
 import pandas as pd
 
 from leaderboard.score import best_refined_within
-from moiim.config import NESTED_CONFIGS, PRESETS, RUN_CONTROL_FIELDS
+from moiim.config import NESTED_CONFIGS, PRESETS
 from moiim.storage import write_csv_atomic
 from moiim.train import load_config
 
 BUDGETS = (500_000, 1_500_000, 3_000_000)
-RUN_FIELDS = {"seed", "device", *RUN_CONTROL_FIELDS}
-"""Fields that say how a run is run, not what is learnt: never a variant's change."""
 
 
 def changes(config) -> tuple[str, str]:
     """The nearest preset of ``config``'s rung and the fields that differ from it, as ``name=value`` pairs."""
-    mine = {k: v for k, v in config.to_dict().items() if k not in RUN_FIELDS}
+    mine = config.learner_fields()  # how a run is run is never a variant's change
     best = None
     for name, preset in PRESETS.items():
         if name.startswith("tuned-"):  # a combination of the variants measured here, not a base of theirs
             continue
-        theirs = {k: v for k, v in preset.to_dict().items() if k not in RUN_FIELDS}
+        theirs = preset.learner_fields()
         if theirs["env_preset"] != mine["env_preset"]:
             continue
         differ = [f"{k}={mine[k]}" for k in mine if k not in NESTED_CONFIGS and mine[k] != theirs[k]]

@@ -26,40 +26,35 @@ import pandas as pd
 
 from leaderboard.figures import plot_curves
 from leaderboard.score import best_refined_within, curve_rows
-from moiim.config import PRESETS, RUN_CONTROL_FIELDS
+from moiim.config import PRESETS
 from moiim.diagnostics import operator_summary
 from moiim.storage import write_csv_atomic
 from moiim.train import load_config
 
 BUDGETS = (500_000, 1_500_000)
-RUN_FIELDS = {"seed", "device", *RUN_CONTROL_FIELDS}
-"""Fields that say how a run is run, not what is learnt."""
 
 
-def _learning_fields(config) -> dict:
-    return {k: v for k, v in config.to_dict().items() if k not in RUN_FIELDS}
-
-
-def preset_runs(roots: list[Path]) -> dict[Path, str]:
-    """Every run directory under ``roots`` whose config is a preset's, and that preset's name."""
-    presets = {name: _learning_fields(config) for name, config in PRESETS.items() if name != "demo"}
+def preset_runs(roots: list[Path]) -> dict[Path, tuple[str, int]]:
+    """Every run directory under ``roots`` whose config is a preset's, and that preset's name and the seed."""
+    presets = {name: config.learner_fields() for name, config in PRESETS.items() if name != "demo"}
     found = {}
     for root in roots:
         for config_path in sorted(root.glob("*/seed*/config.json")):
             if not (config_path.parent / "metrics.csv").exists():
                 continue
-            mine = _learning_fields(load_config(config_path.parent))
+            config = load_config(config_path.parent)
+            mine = config.learner_fields()
             name = next((name for name, fields in presets.items() if fields == mine), None)
             if name is not None:
-                found[config_path.parent] = name
+                found[config_path.parent] = (name, config.seed)
     return found
 
 
-def table(runs: dict[Path, str]) -> pd.DataFrame:
+def table(runs: dict[Path, tuple[str, int]]) -> pd.DataFrame:
     rows = []
-    for run, preset in runs.items():
+    for run, (preset, seed) in runs.items():
         metrics = pd.read_csv(run / "metrics.csv")
-        seed, end = load_config(run).seed, int(metrics["frames"].iloc[-1])
+        end = int(metrics["frames"].iloc[-1])
         row = {"preset": preset, "rung": PRESETS[preset].env_preset, "seed": seed, "frames": end,
                "command": f"python -m moiim train --preset {preset} --seed {seed} --frames {end:.3g}"}
         for budget in BUDGETS:  # a run that stopped before a budget has no value there
@@ -102,13 +97,13 @@ def main() -> None:
                                                                                              "per_seed", "mean"])
     for rung, group in runs.groupby("rung"):
         curves = pd.concat([curve_rows(pd.read_csv(run / "metrics.csv"), {"learner": preset, "seed": seed})
-                            for run, preset in found.items() if PRESETS[preset].env_preset == rung
-                            for seed in [load_config(run).seed]], ignore_index=True)
+                            for run, (preset, seed) in found.items() if PRESETS[preset].env_preset == rung],
+                           ignore_index=True)
         plot_curves(curves, reference_lines(ladder, rung), f"MOI-IM on {rung}",
                     args.out.with_name(f"{args.out.stem}_{rung}.png"))
 
     operators = operator_summary(list(found))
-    preset_of = {f"{run.parent.name}/{run.name}": preset for run, preset in found.items()}  # its "run" key
+    preset_of = {f"{run.parent.name}/{run.name}": preset for run, (preset, _) in found.items()}  # its "run" key
     operators.insert(0, "preset", operators.pop("run").map(preset_of))
     medians = operators.groupby(["preset", "class"], sort=False).median(numeric_only=True).round(3).reset_index()
     operators_path = args.out.with_name("moiim_operators.csv")

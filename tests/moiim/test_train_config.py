@@ -27,6 +27,14 @@ def test_every_rung_has_a_paper_a_shared_and_a_tuned_preset_that_differ_in_their
         assert tuned == base.replace(immigrants=5, progress_bonus=0.01, ddpg=DDPGConfig(action_l2=1.0))
 
 
+def test_learner_fields_leave_out_how_a_run_is_run_and_keep_what_it_learns():
+    base = make_train_config("tuned-c3")
+    run = base.replace(seed=4, device="cuda", total_frames=10, checkpoint_every=3, checkpoint_minutes=1.0)
+    assert run.learner_fields() == base.learner_fields()
+    assert "seed" not in base.learner_fields() and base.learner_fields()["ddpg"]["action_l2"] == 1.0
+    assert base.replace(immigrants=0).learner_fields() != base.learner_fields()
+
+
 def test_round_trip_through_json_keeps_tuple_overrides_equal():
     import json
 
