@@ -77,7 +77,7 @@ def reference_lines(ladder: pd.DataFrame, rung: str) -> pd.DataFrame:
     rows = ladder[ladder["rung"] == rung]
     search = rows[rows["method"].str.startswith("random-search") & (rows["frames"] == BUDGETS[-1])]
     chosen = [rows[rows["method"] == "planner"]] + ([search.loc[[search["mean"].idxmax()]]] if len(search) else [])
-    return pd.DataFrame([{"learner": f"{row['method']}" + (" at 1.5 M" if row["frames"] else ""),
+    return pd.DataFrame([{"learner": row["method"] + (" at 1.5 M" if row["frames"] else ""),
                           "best_refined_end": float(value)}
                          for part in chosen for _, row in part.iterrows() for value in row["per_seed"].split()],
                         columns=["learner", "best_refined_end"])
