@@ -109,14 +109,18 @@ def _island_axes(axes: Sequence[plt.Axes], metrics: pd.DataFrame, islands: pd.Da
     toward.grid(alpha=0.3)
 
 
-def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.PathLike, title: str = "") -> Path:
+def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.PathLike, title: str = "",
+               references: pd.DataFrame | None = None) -> Path:
     """One curve per group (label -> run directories): :func:`plot_curves` of their ``metrics.csv`` files, read
-    as ``leaderboard.score`` reads a run (``curve_rows``), for run directories that are not in the stored results."""
+    as ``leaderboard.score`` reads a run (``curve_rows``), for run directories that are not in the stored results;
+    ``references`` (``learner``, ``best_refined_end``, one row per layout) as horizontal lines."""
     from leaderboard.score import curve_rows
 
     curves = pd.concat([curve_rows(pd.read_csv(Path(run) / "metrics.csv"), {"learner": label, "seed": seed})
                         for label, runs in groups.items() for seed, run in enumerate(runs)], ignore_index=True)
-    return plot_curves(curves, pd.DataFrame(columns=["learner", "best_refined_end"]), title, Path(out))
+    if references is None:
+        references = pd.DataFrame(columns=["learner", "best_refined_end"])
+    return plot_curves(curves, references, title, Path(out))
 
 
 # -- the paper's figures, from the stored results (``leaderboard.score``) ---------------------------------------

@@ -12,9 +12,9 @@ Writes one row per preset and seed (the best refined fraction within 0.5 and 1.5
 ``--out``; the rows of presets none of whose runs are here are kept from the ``--out`` already there, so that
 a table measured over several sessions or machines is not erased by the runs one of them holds. One figure per
 rung beside it (``moiim_ladder_<rung>.png``: mean and 95 % interval over seeds of each preset whose runs are
-here; the planner and the best random search at 1.5 M frames as lines), and ``moiim_operators.csv``: per preset and class,
-the medians over seeds of ``moiim.diagnostics.operator_summary`` (does each island operator do its job), kept
-the same way. Prints, per preset, the mean and range over seeds.
+here; the planner and the best random search at 1.5 M frames as lines), and ``moiim_operators.csv``: per preset
+and class, the medians over seeds of ``moiim.diagnostics.operator_summary`` (does each island operator do its
+job), kept the same way. Prints, per preset, the mean and range over seeds.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from leaderboard.figures import plot_curves
-from leaderboard.score import best_refined_within, curve_rows
+from leaderboard.figures import plot_seeds
+from leaderboard.score import best_refined_within
 from moiim.config import PRESETS
 from moiim.diagnostics import operator_summary
 from moiim.storage import write_csv_atomic
@@ -73,7 +73,7 @@ def keep_others(new: pd.DataFrame, path: Path) -> pd.DataFrame:
 
 def reference_lines(ladder: pd.DataFrame, rung: str) -> pd.DataFrame:
     """The rung's planner and best random-search variant at 1.5 M frames on layouts 0 to 4, one row per layout,
-    as ``plot_curves`` draws references."""
+    as ``plot_seeds`` draws references."""
     rows = ladder[ladder["rung"] == rung]
     search = rows[rows["method"].str.startswith("random-search") & (rows["frames"] == BUDGETS[-1])]
     chosen = [rows[rows["method"] == "planner"]] + ([search.loc[[search["mean"].idxmax()]]] if len(search) else [])
@@ -96,11 +96,9 @@ def main() -> None:
     ladder = pd.read_csv(args.ladder) if args.ladder.exists() else pd.DataFrame(columns=["rung", "method", "frames",
                                                                                              "per_seed", "mean"])
     for rung, group in runs.groupby("rung"):
-        curves = pd.concat([curve_rows(pd.read_csv(run / "metrics.csv"), {"learner": preset, "seed": seed})
-                            for run, (preset, seed) in found.items() if PRESETS[preset].env_preset == rung],
-                           ignore_index=True)
-        plot_curves(curves, reference_lines(ladder, rung), f"MOI-IM on {rung}",
-                    args.out.with_name(f"{args.out.stem}_{rung}.png"))
+        dirs = {preset: [run for run, (name, _) in found.items() if name == preset] for preset in group["preset"]}
+        plot_seeds(dirs, args.out.with_name(f"{args.out.stem}_{rung}.png"), f"MOI-IM on {rung}",
+                   reference_lines(ladder, rung))
 
     operators = operator_summary(list(found))
     preset_of = {f"{run.parent.name}/{run.name}": preset for run, (preset, _) in found.items()}  # its "run" key

@@ -32,6 +32,9 @@ def test_plot_seeds_writes_one_png_for_several_groups(tmp_path):
     out = plot_seeds(groups, tmp_path / "seeds.png")
     image = matplotlib.image.imread(out)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and image.shape[0] > 100 and image.shape[1] > 100
+    lines = pd.DataFrame({"learner": ["planner"] * 2, "best_refined_end": [1.0, 1.0]})
+    with_lines = plot_seeds(groups, tmp_path / "lines.png", "with a reference", lines)
+    assert with_lines.read_bytes() != out.read_bytes()
 
 
 def test_plot_run_draws_the_island_row_with_or_without_the_ddpg_measure(tmp_path):
