@@ -9,6 +9,10 @@ learners train on, ``layout_seed = seed``):
 
 * ``planner`` -- :mod:`baselines.planner`, the ceiling; also its mean over ``--ceiling-layouts`` layouts;
 * ``reactive`` -- :mod:`baselines.reactive`, the 20 sensors with no learning;
+* ``reactive, best headings`` -- the same policy with its explore heading (one per convoy the team affords: two
+  at coupling 1, one otherwise) and settle density chosen for the layout among 48 headings and 3 densities
+  (:func:`baselines.reactive.best_heading_search`): what a memoryless policy of the sensors reaches there when
+  told which way to go, a reference between the sensors without learning and the planner;
 * ``random-search`` -- :mod:`baselines.random_search`, seeded by the layout seed, in four variants: one actor per
   agent or per class (``shared``), at the actor's own init (``x1``, what ``paper-*`` starts from) or scaled by 10
   (``x10``, what ``shared-*`` starts from, actors that move); the best so far after each of ``--frames`` (read
@@ -33,7 +37,7 @@ import torch
 
 from baselines.planner import planner_score
 from baselines.random_search import RandomSearchConfig, random_search
-from baselines.reactive import reactive_score
+from baselines.reactive import best_heading_search, convoys_affordable, reactive_score
 from mining_env import ENV_IDS
 from mining_env.config import layout_for_seed, make_config
 
@@ -91,6 +95,9 @@ def measure(rungs: list[str], seeds: list[int], budgets: list[int], ceiling_layo
             layout = layout_for_seed(config)
             add("planner", 0, seed, _cached(cache, f"{rung}-planner-{seed}", lambda: planner_score(config, layout)))
             add("reactive", 0, seed, _cached(cache, f"{rung}-reactive-{seed}", lambda: reactive_score(config, layout)))
+            add("reactive, best headings", 0, seed, _cached(
+                cache, f"{rung}-reactive-best-headings-{seed}",
+                lambda: best_heading_search(config, layout, convoys_affordable(config)).refined_fraction))
             for variant in SEARCH_VARIANTS:
                 search = RandomSearchConfig(frames=max(budgets), seed=seed, init_scale=variant.init_scale,
                                             shared_class_policy=variant.shared_class_policy)
@@ -126,7 +133,7 @@ def print_table(summary: pd.DataFrame) -> None:
 
 
 def plot(summary: pd.DataFrame, path: Path) -> None:
-    """Bars per rung: the planner, the reactive policy and every random search at the largest budget, with the
+    """Bars per rung: the planner, the reactive rows and every random search at the largest budget, with the
     range over seeds."""
     import matplotlib
 
@@ -143,7 +150,7 @@ def plot(summary: pd.DataFrame, path: Path) -> None:
         part = shown[shown.method == method].set_index("rung").reindex(rungs)
         x = np.arange(len(rungs)) + (i - (len(methods) - 1) / 2) * width
         err = np.vstack([part["mean"] - part["min"], part["max"] - part["mean"]]) * 100
-        label = method if method in ("planner", "reactive") else f"{method} ({largest / 1e6:.2g} M frames)"
+        label = method if (part["frames"] == 0).all() else f"{method} ({largest / 1e6:.2g} M frames)"
         ax.bar(x, part["mean"] * 100, width, yerr=err, capsize=2, label=label)
     ax.set_xticks(np.arange(len(rungs)), rungs)
     ax.set_ylabel("ores refined (%), mean and range over layout seeds")

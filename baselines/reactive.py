@@ -14,13 +14,17 @@ Every agent reads only its own observation (and knows its class, which is fixed 
 * **always work.**
 
 The policy is a function of the observation batch, vectorised in torch, so it runs through the engine like an
-actor: ``rollout(engine, GreedyReactivePolicy(engine.agent_classes))``.
+actor: ``rollout(engine, GreedyReactivePolicy(engine.agent_classes))``. Its two free parameters may differ per
+episode and agent, so that one engine call plays many settings of them: :func:`best_heading_search` plays every
+pair of ``n_headings`` explore headings and a few settle densities on one layout and keeps the best, the most a
+one-convoy team of this policy refines there when its heading is chosen for the layout (a reference between the
+sensors without learning and the planner: what a memoryless policy of the 20 sensors can reach).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import torch
 
@@ -31,27 +35,31 @@ QUADRANT_DIRECTIONS = torch.tensor(QUADRANT_HEADINGS)
 
 
 class GreedyReactivePolicy:
-    """``obs (B, S, 20) -> actions (B, S, 3)`` for agents of the given classes ``(B, S)`` (or ``(S,)``)."""
+    """``obs (B, S, 20) -> actions (B, S, 3)`` for agents of the given classes ``(B, S)`` (or ``(S,)``).
 
-    def __init__(self, agent_classes: torch.Tensor, explore_heading: Sequence[float] = (1.0, 0.0),
-                 settle_density: float = 1.0, follow_density: float = 0.5):
+    ``explore_heading``: a non-zero ``(dx, dy)``, or a tensor of them broadcastable to ``(B, S, 2)`` (one per
+    episode and agent); ``settle_density``: a number, or a tensor broadcastable to ``(B, S)``.
+    """
+
+    def __init__(self, agent_classes: torch.Tensor, explore_heading: Sequence[float] | torch.Tensor = (1.0, 0.0),
+                 settle_density: float | torch.Tensor = 1.0, follow_density: float = 0.5):
         classes = torch.as_tensor(agent_classes, dtype=torch.int64)
         if ((classes < 0) | (classes >= N_CLASSES)).any():
             raise ValueError(f"agent_classes holds {classes.unique().tolist()}; allowed: 0..{N_CLASSES - 1}")
-        heading = torch.as_tensor(explore_heading, dtype=torch.float64)
-        if heading.shape != (2,) or not torch.isfinite(heading).all() or heading.abs().max() == 0:
-            raise ValueError(f"explore_heading={explore_heading!r} is invalid: expected a non-zero (dx, dy)")
-        for name, value in (("settle_density", settle_density), ("follow_density", follow_density)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
-                raise ValueError(f"{name}={value!r} is invalid: expected a finite number > 0")
+        heading = _numbers("explore_heading", explore_heading)
+        if heading.ndim == 0 or heading.shape[-1] != 2 or not torch.isfinite(heading).all() \
+                or (heading.abs().amax(-1) == 0).any():
+            raise ValueError(f"explore_heading={explore_heading!r} is invalid: expected a non-zero (dx, dy), or a "
+                             "tensor of them of shape (..., 2)")
         self.leader = classes - 1
         """The class each agent follows (rovers: -1, none)."""
-        self.explore_heading = heading / heading.abs().max()
-        self.settle_density, self.follow_density = float(settle_density), float(follow_density)
+        self.explore_heading = heading / heading.abs().amax(-1, keepdim=True)
+        self.settle_density = _positive("settle_density", settle_density)
+        self.follow_density = float(_positive("follow_density", follow_density))
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         batch, n_agents = obs.shape[:2]
-        ore_seen, to_ore = _densest(ore_density(obs), self.settle_density)
+        ore_seen, to_ore = _densest(ore_density(obs), self.settle_density.to(obs.device, obs.dtype))
         agents = obs[..., :12].reshape(batch, n_agents, N_CLASSES, 4)
         leader = self.leader.to(obs.device).expand(batch, n_agents)
         leader_density = torch.gather(agents, 2, leader.clamp(min=0)[..., None, None].expand(-1, -1, 1, 4))[:, :, 0]
@@ -62,7 +70,24 @@ class GreedyReactivePolicy:
         return torch.cat([move, work], dim=-1)
 
 
-def _densest(density: torch.Tensor, settle: float) -> tuple[torch.Tensor, torch.Tensor]:
+def _numbers(name: str, value) -> torch.Tensor:
+    """``value`` as a float64 tensor, or a ``ValueError`` that names the option."""
+    if isinstance(value, bool) or (isinstance(value, torch.Tensor) and value.dtype == torch.bool):
+        raise ValueError(f"{name}={value!r} is invalid: expected numbers, not booleans")
+    try:
+        return torch.as_tensor(value, dtype=torch.float64)
+    except (TypeError, ValueError, RuntimeError):
+        raise ValueError(f"{name}={value!r} is invalid: expected a number or a tensor of numbers") from None
+
+
+def _positive(name: str, value) -> torch.Tensor:
+    numbers = _numbers(name, value)
+    if numbers.numel() == 0 or not (torch.isfinite(numbers) & (numbers > 0)).all():
+        raise ValueError(f"{name}={value!r} is invalid: expected finite numbers > 0")
+    return numbers
+
+
+def _densest(density: torch.Tensor, settle: float | torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """From ``(B, S, 4)`` quadrant densities: whether anything is sensed, and the move toward the densest
     quadrant, at full speed until the density passes ``settle`` and at ``settle / density`` of it beyond."""
     peak, quadrant = density.max(dim=-1)
@@ -80,3 +105,41 @@ def reactive_score(config: MiningConfig, layout: Layout, **policy_options) -> fl
     """The refined fraction of one episode of the policy on ``layout``."""
     return float(reactive_rollout(config, layout, **policy_options).refined_fraction[0])
 
+
+
+class HeadingSearch(NamedTuple):
+    """The best of :func:`best_heading_search`'s settings, and what it refines."""
+
+    refined_fraction: float
+    headings: tuple[float, ...]
+    """Each convoy's explore heading, radians from the x axis."""
+    settle_density: float
+
+
+def convoys_affordable(config: MiningConfig) -> int:
+    """How many convoys of ``coupling`` agents of every class the preset's team makes (c1: 2, the others: 1)."""
+    return min(config.composition) // config.coupling
+
+
+def best_heading_search(config: MiningConfig, layout: Layout, convoys: int = 1, n_headings: int = 48,
+                        settle_densities: Sequence[float] = (0.5, 1.0, 2.0)) -> HeadingSearch:
+    """The reactive team with its explore headings chosen for the layout: every combination of ``n_headings``
+    equally spaced headings per convoy and of ``settle_densities``, one episode each on the float64 engine, and
+    the best (the first in the order of the grid on a tie). The ``j``-th agent of each class (in slot order) is
+    in convoy ``j mod convoys`` and explores along its convoy's heading; an agent that sees its leader's class
+    follows it, whichever convoy it is in. ``n_headings ** convoys * len(settle_densities)`` episodes."""
+    for name, value in (("convoys", convoys), ("n_headings", n_headings)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name}={value!r} is invalid: expected an integer >= 1")
+    settles = _positive("settle_densities", settle_densities).reshape(-1)
+    angles = torch.arange(n_headings, dtype=torch.float64) * (2 * math.pi / n_headings)
+    grid = torch.cartesian_prod(*[angles] * convoys, settles).reshape(-1, convoys + 1)  # (B, convoys + 1)
+    engine = BatchedMiningEngine(layout.config_for(config), layout, batch_size=len(grid), dtype=torch.float64)
+    classes = engine.agent_classes[0]
+    rank = torch.stack([(classes[:j] == classes[j]).sum() for j in range(len(classes))])  # within its class
+    angle = grid[:, rank % convoys]  # (B, S): each agent's convoy's heading
+    policy = GreedyReactivePolicy(engine.agent_classes, explore_heading=torch.stack([angle.cos(), angle.sin()], -1),
+                                  settle_density=grid[:, -1:])
+    refined = rollout(engine, policy).refined_fraction
+    best = int(refined.argmax())  # the first maximum
+    return HeadingSearch(float(refined[best]), tuple(grid[best, :-1].tolist()), float(grid[best, -1]))
