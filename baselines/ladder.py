@@ -13,10 +13,11 @@ learners train on, ``layout_seed = seed``):
   at coupling 1, one otherwise) and settle density chosen for the layout among 48 headings and 3 densities
   (:func:`baselines.reactive.best_heading_search`): what a memoryless policy of the sensors reaches there when
   told which way to go, a reference between the sensors without learning and the planner;
-* ``random-search`` -- :mod:`baselines.random_search`, seeded by the layout seed, in four variants: one actor per
+* ``random-search`` -- :mod:`baselines.random_search`, seeded by the layout seed, in five variants: one actor per
   agent or per class (``shared``), at the actor's own init (``x1``, what ``paper-*`` starts from) or scaled by 10
-  (``x10``, what ``shared-*`` starts from, actors that move); the best so far after each of ``--frames`` (read
-  from one run of the largest budget, at its last whole batch within each budget).
+  (``x10``, what ``shared-*`` starts from, actors that move), and one per class scaled by 3 (``x3``, actors that
+  move at about half speed, where MOI-IM's ``init_scale=3`` starts); the best so far after each of ``--frames``
+  (read from one run of the largest budget, at its last whole batch within each budget).
 
 Each cell is cached as a small JSON file under ``--cache``, so that an interrupted run resumes where it stopped.
 The printed table and ``--out`` give, per rung and row, the mean, minimum and maximum over the seeds, and the
@@ -55,6 +56,7 @@ SEARCH_VARIANTS = (
     SearchVariant("random-search per-agent x1", False, 1.0),
     SearchVariant("random-search per-agent x10", False, 10.0),
     SearchVariant("random-search shared x1", True, 1.0),
+    SearchVariant("random-search shared x3", True, 3.0),
     SearchVariant("random-search shared x10", True, 10.0),
 )
 
