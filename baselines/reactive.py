@@ -116,6 +116,13 @@ class HeadingSearch(NamedTuple):
     settle_density: float
 
 
+def convoy_of_agents(agent_classes: torch.Tensor, convoys: int) -> torch.Tensor:
+    """``(S,)``, each agent's convoy: the ``j``-th agent of each class (in slot order) is in convoy ``j mod
+    convoys``."""
+    rank = torch.stack([(agent_classes[:j] == agent_classes[j]).sum() for j in range(len(agent_classes))])
+    return rank % convoys
+
+
 def convoys_affordable(config: MiningConfig) -> int:
     """How many convoys of ``coupling`` agents of every class the preset's team makes (c1: 2, the others: 1)."""
     return min(config.composition) // config.coupling
@@ -127,7 +134,8 @@ def best_heading_search(config: MiningConfig, layout: Layout, convoys: int = 1, 
     equally spaced headings per convoy and of ``settle_densities``, one episode each on the float64 engine, and
     the best (the first in the order of the grid on a tie). The ``j``-th agent of each class (in slot order) is
     in convoy ``j mod convoys`` and explores along its convoy's heading; an agent that sees its leader's class
-    follows it, whichever convoy it is in. ``n_headings ** convoys * len(settle_densities)`` episodes."""
+    follows it, whichever convoy it is in (:func:`convoy_of_agents`). ``n_headings ** convoys *
+    len(settle_densities)`` episodes."""
     for name, value in (("convoys", convoys), ("n_headings", n_headings)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name}={value!r} is invalid: expected an integer >= 1")
@@ -135,9 +143,7 @@ def best_heading_search(config: MiningConfig, layout: Layout, convoys: int = 1, 
     angles = torch.arange(n_headings, dtype=torch.float64) * (2 * math.pi / n_headings)
     grid = torch.cartesian_prod(*[angles] * convoys, settles).reshape(-1, convoys + 1)  # (B, convoys + 1)
     engine = BatchedMiningEngine(layout.config_for(config), layout, batch_size=len(grid), dtype=torch.float64)
-    classes = engine.agent_classes[0]
-    rank = torch.stack([(classes[:j] == classes[j]).sum() for j in range(len(classes))])  # within its class
-    angle = grid[:, rank % convoys]  # (B, S): each agent's convoy's heading
+    angle = grid[:, convoy_of_agents(engine.agent_classes[0], convoys)]  # (B, S): each agent's convoy's heading
     policy = GreedyReactivePolicy(engine.agent_classes, explore_heading=torch.stack([angle.cos(), angle.sin()], -1),
                                   settle_density=grid[:, -1:])
     refined = rollout(engine, policy).refined_fraction

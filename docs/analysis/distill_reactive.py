@@ -23,7 +23,7 @@ import argparse
 
 import torch
 
-from baselines.reactive import GreedyReactivePolicy, best_heading_search, convoys_affordable
+from baselines.reactive import GreedyReactivePolicy, best_heading_search, convoy_of_agents, convoys_affordable
 from mining_env.config import layout_for_seed, make_config
 from mining_env.engine import BatchedMiningEngine, rollout
 from moiim.policy import Actor, PolicyStack
@@ -31,9 +31,8 @@ from moiim.policy import Actor, PolicyStack
 
 def teacher_for(engine: BatchedMiningEngine, headings: tuple[float, ...], settle: float) -> GreedyReactivePolicy:
     """The reactive team of ``best_heading_search``'s result, for every episode of ``engine``."""
-    classes = engine.agent_classes[0]
-    rank = torch.stack([(classes[:j] == classes[j]).sum() for j in range(len(classes))])
-    angle = torch.as_tensor(headings, dtype=torch.float64)[rank % len(headings)]
+    convoy = convoy_of_agents(engine.agent_classes[0], len(headings))
+    angle = torch.as_tensor(headings, dtype=torch.float64)[convoy]
     return GreedyReactivePolicy(engine.agent_classes, torch.stack([angle.cos(), angle.sin()], -1), settle)
 
 

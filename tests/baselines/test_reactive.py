@@ -7,7 +7,8 @@ import math
 import pytest
 import torch
 
-from baselines.reactive import GreedyReactivePolicy, best_heading_search, convoys_affordable, reactive_score
+from baselines.reactive import (GreedyReactivePolicy, best_heading_search, convoy_of_agents, convoys_affordable,
+                                reactive_score)
 from mining_env.config import OBS_DIM, Layout, layout_for_seed, make_config
 from mining_env.engine import BatchedMiningEngine, rollout
 
@@ -119,3 +120,9 @@ def test_bad_search_options_raise(options, match):
     config = make_config("c1", layout_seed=0)
     with pytest.raises(ValueError, match=match):
         best_heading_search(config, layout_for_seed(config), **options)
+
+
+def test_the_jth_agent_of_each_class_is_in_convoy_j_mod_convoys():
+    classes = torch.tensor([0, 1, 2, 0, 0, 1, 2])
+    assert convoy_of_agents(classes, 2).tolist() == [0, 0, 0, 1, 0, 1, 1]
+    assert convoy_of_agents(classes, 1).tolist() == [0] * 7
