@@ -16,9 +16,9 @@ Every agent reads only its own observation (and knows its class, which is fixed 
 The policy is a function of the observation batch, vectorised in torch, so it runs through the engine like an
 actor: ``rollout(engine, GreedyReactivePolicy(engine.agent_classes))``. Its two free parameters may differ per
 episode and agent, so that one engine call plays many settings of them: :func:`best_heading_search` plays every
-pair of ``n_headings`` explore headings and a few settle densities on one layout and keeps the best, the most a
-one-convoy team of this policy refines there when its heading is chosen for the layout (a reference between the
-sensors without learning and the planner: what a memoryless policy of the 20 sensors can reach).
+combination of explore headings (one per convoy) and settle densities on one layout and keeps the best, what a
+team of this policy refines there when its headings are chosen for the layout (a reference between the sensors
+without learning and the planner: what a memoryless policy of the 20 sensors can reach).
 """
 
 from __future__ import annotations
@@ -104,7 +104,6 @@ def reactive_rollout(config: MiningConfig, layout: Layout, **policy_options) -> 
 def reactive_score(config: MiningConfig, layout: Layout, **policy_options) -> float:
     """The refined fraction of one episode of the policy on ``layout``."""
     return float(reactive_rollout(config, layout, **policy_options).refined_fraction[0])
-
 
 
 class HeadingSearch(NamedTuple):
