@@ -1,7 +1,7 @@
 """Can the learners' actor play the reactive team with chosen headings? Distil it into one actor per agent.
 
     python docs/analysis/distill_reactive.py --preset c3 --seeds 0 1 2 3 4
-    python docs/analysis/distill_reactive.py --preset c1 --seeds 0 1 2 3 4 --iterations 12
+    python docs/analysis/distill_reactive.py --preset c1 --iterations 8
     python docs/analysis/distill_reactive.py --preset c3 --shared     # one actor per class, as shared-* plays
 
 The ladder's ``reactive, best headings`` row (``baselines.reactive.best_heading_search``) is a memoryless team of
@@ -12,9 +12,11 @@ in which every agent either plays its student actor or the teacher with Gaussian
 episodes each), labels every state an agent met with the teacher's action there, adds them to that agent's data
 and refits its actor (mean squared error, Adam); with ``--shared``, every agent of a class feeds and plays one
 actor of the class (where the teacher is one convoy, its agents of a class differ only in where they are). It
-prints, per layout, what the teacher and the student team
-refine, one deterministic episode each, after every iteration. A student team that refines what its teacher
-does shows that the actor can express the team, and that a learner that stops below the row stops in the search.
+prints, per layout, what the teacher and the student team refine, one deterministic episode each, after every
+iteration. A student team that refines what its teacher does shows that the actor can express the team, and that
+a learner that stops below the row stops in the search. The student's score is not monotone in the iterations: on
+``c1``, whose teacher is two convoys, a student that played its teacher's 6 ores of layout 0 at iteration 6 fell to
+1 at iteration 7 (the README reports 4 iterations).
 """
 
 from __future__ import annotations
@@ -83,16 +85,15 @@ def distil(preset: str, seed: int, iterations: int, episodes: int, noise: float,
         with torch.no_grad():
             student = PolicyStack.from_actors([actors[k] for k in owner])
             refined = float(rollout(single, per_agent(student)).refined_fraction[0])
-        print(f"{preset} layout {seed}{' shared' if shared else ''} iteration {iteration + 1}: teacher "
-              f"{found.refined_fraction:.4f}, "
-              f"student team {refined:.4f}", flush=True)
+        print(f"{preset} layout {seed}{' shared' if shared else ''} iteration {iteration + 1}: "
+              f"teacher {found.refined_fraction:.4f}, student team {refined:.4f}", flush=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="c3")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
-    parser.add_argument("--iterations", type=int, default=8)
+    parser.add_argument("--iterations", type=int, default=4)
     parser.add_argument("--episodes", type=int, default=32)
     parser.add_argument("--noise", type=float, default=0.3, help="std of the teacher's move noise")
     parser.add_argument("--fit-steps", type=int, default=300, help="Adam steps per actor and iteration")

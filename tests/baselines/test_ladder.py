@@ -14,7 +14,8 @@ def test_a_short_ladder_writes_its_table_and_figure_and_reuses_its_cache(tmp_pat
     methods = ["planner, layouts 0-0", "planner", "reactive", "reactive, best headings"]
     methods += [v.name for v in ladder.SEARCH_VARIANTS]
     assert list(dict.fromkeys(table.method)) == methods
-    assert table[table.method.str.startswith("random")].frames.tolist() == [1000, 2000] * len(ladder.SEARCH_VARIANTS)
+    random_rows = table[table.method.str.startswith("random")]
+    assert random_rows.frames.tolist() == [1000, 2000] * len(ladder.SEARCH_VARIANTS)
     assert (table.rung == "c1").all() and (table.env_id == "mining_env/CooperativeMiningC1-v0").all()
     planner = table[table.method == "planner"].iloc[0]
     assert planner["min"] >= 0.95 and planner.layout_seeds == "0 1" and len(planner.per_seed.split()) == 2
