@@ -9,6 +9,7 @@ without any run directory (``python -m leaderboard figures``, ``make figures``).
 
 from __future__ import annotations
 
+import itertools
 import os
 import re
 from pathlib import Path
@@ -162,7 +163,8 @@ def plot_curves(curves: pd.DataFrame, references: pd.DataFrame, title: str, path
         mean, low, high = bootstrap_ci(table.to_numpy().T)
         ax.plot(table.index, 100 * mean, color=f"C{i}", label=_label(learner, table.shape[1]))
         ax.fill_between(table.index, 100 * low, 100 * high, color=f"C{i}", alpha=0.2)
-    for style, (learner, group) in zip(("--", ":"), references.groupby("learner", sort=True)):
+    styles = itertools.cycle(("--", ":", "-."))  # cycled: a reference beyond the styles is drawn, not dropped
+    for style, (learner, group) in zip(styles, references.groupby("learner", sort=True)):
         ax.axhline(100 * group["best_refined_end"].mean(), color="k", linestyle=style,
                    label=f"{learner}, mean of {len(group)} layouts")
     ax.set_xlabel("frames (environment steps)")

@@ -9,12 +9,12 @@ run. Other runs (the ablation's variants) are skipped. Reads ``docs/ladder.csv``
 for each rung's random search.
 
 Writes one row per preset and seed (the best refined fraction within 0.5 and 1.5 M frames, the frames run) to
-``--out``; the rows of presets none of whose runs are here are kept from the ``--out`` already there, so that
-a table measured over several sessions or machines is not erased by the runs one of them holds. One figure per
-rung beside it (``moiim_ladder_<rung>.png``: mean and 95 % interval over seeds of each preset whose runs are
-here; the planner and the best random search at 1.5 M frames as lines), and ``moiim_operators.csv``: per preset
-and class, the medians over seeds of ``moiim.diagnostics.operator_summary`` (does each island operator do its
-job), kept the same way. Prints, per preset, the mean and range over seeds.
+``--out``; the rows of presets none of whose runs are here are kept from the ``--out`` already there, so that a
+table measured over several sessions or machines is not erased by the runs one of them holds. One figure per rung
+beside it (``moiim_ladder_<rung>.png``: mean and 95 % interval over seeds of each preset whose runs are here; the
+planner, the reactive team with chosen headings and the best random search at 1.5 M frames as lines), and
+``moiim_operators.csv``: per preset and class, the medians over seeds of ``moiim.diagnostics.operator_summary``
+(does each island operator do its job), kept the same way. Prints, per preset, the mean and range over seeds.
 """
 
 from __future__ import annotations
@@ -72,11 +72,12 @@ def keep_others(new: pd.DataFrame, path: Path) -> pd.DataFrame:
 
 
 def reference_lines(ladder: pd.DataFrame, rung: str) -> pd.DataFrame:
-    """The rung's planner and best random-search variant at 1.5 M frames on layouts 0 to 4, one row per layout,
-    as ``plot_seeds`` draws references."""
+    """The rung's planner, reactive team with chosen headings and best random-search variant at 1.5 M frames on
+    layouts 0 to 4, one row per layout, as ``plot_seeds`` draws references."""
     rows = ladder[ladder["rung"] == rung]
     search = rows[rows["method"].str.startswith("random-search") & (rows["frames"] == BUDGETS[-1])]
-    chosen = [rows[rows["method"] == "planner"]] + ([search.loc[[search["mean"].idxmax()]]] if len(search) else [])
+    chosen = [rows[rows["method"].isin(["planner", "reactive, best headings"])]]
+    chosen += [search.loc[[search["mean"].idxmax()]]] if len(search) else []
     return pd.DataFrame([{"learner": row["method"] + (" at 1.5 M" if row["frames"] else ""),
                           "best_refined_end": float(value)}
                          for part in chosen for _, row in part.iterrows() for value in row["per_seed"].split()],
