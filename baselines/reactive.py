@@ -122,6 +122,17 @@ def convoy_of_agents(agent_classes: torch.Tensor, convoys: int) -> torch.Tensor:
     return rank % convoys
 
 
+def convoy_policy(agent_classes: torch.Tensor, headings, settle_density: float | torch.Tensor = 1.0
+                  ) -> GreedyReactivePolicy:
+    """The reactive team whose convoys (:func:`convoy_of_agents`, by the slots' classes ``(S,)``, or those of the
+    first episode of ``(B, S)``: one layout's team) explore along ``headings``, radians from the x axis:
+    ``(convoys,)``, or ``(B, convoys)`` for one setting per episode (``settle_density`` then ``(B, 1)``)."""
+    headings, classes = torch.as_tensor(headings, dtype=torch.float64), torch.as_tensor(agent_classes)
+    slots = classes if classes.ndim == 1 else classes[0]
+    angle = headings[..., convoy_of_agents(slots, headings.shape[-1])]  # each agent's convoy's heading
+    return GreedyReactivePolicy(agent_classes, torch.stack([angle.cos(), angle.sin()], -1), settle_density)
+
+
 def convoys_affordable(config: MiningConfig) -> int:
     """How many convoys of ``coupling`` agents of every class the preset's team makes (c1: 2, the others: 1)."""
     return min(config.composition) // config.coupling
@@ -142,9 +153,6 @@ def best_heading_search(config: MiningConfig, layout: Layout, convoys: int = 1, 
     angles = torch.arange(n_headings, dtype=torch.float64) * (2 * math.pi / n_headings)
     grid = torch.cartesian_prod(*[angles] * convoys, settles).reshape(-1, convoys + 1)  # (B, convoys + 1)
     engine = BatchedMiningEngine(layout.config_for(config), layout, batch_size=len(grid), dtype=torch.float64)
-    angle = grid[:, convoy_of_agents(engine.agent_classes[0], convoys)]  # (B, S): each agent's convoy's heading
-    policy = GreedyReactivePolicy(engine.agent_classes, explore_heading=torch.stack([angle.cos(), angle.sin()], -1),
-                                  settle_density=grid[:, -1:])
-    refined = rollout(engine, policy).refined_fraction
+    refined = rollout(engine, convoy_policy(engine.agent_classes, grid[:, :-1], grid[:, -1:])).refined_fraction
     best = int(refined.argmax())  # the first maximum
     return HeadingSearch(float(refined[best]), tuple(grid[best, :-1].tolist()), float(grid[best, -1]))

@@ -25,17 +25,10 @@ import argparse
 
 import torch
 
-from baselines.reactive import GreedyReactivePolicy, best_heading_search, convoy_of_agents, convoys_affordable
+from baselines.reactive import best_heading_search, convoy_policy, convoys_affordable
 from mining_env.config import layout_for_seed, make_config
 from mining_env.engine import BatchedMiningEngine, rollout
 from moiim.policy import Actor, PolicyStack
-
-
-def teacher_for(engine: BatchedMiningEngine, headings: tuple[float, ...], settle: float) -> GreedyReactivePolicy:
-    """The reactive team of ``best_heading_search``'s result, for every episode of ``engine``."""
-    convoy = convoy_of_agents(engine.agent_classes[0], len(headings))
-    angle = torch.as_tensor(headings, dtype=torch.float64)[convoy]
-    return GreedyReactivePolicy(engine.agent_classes, torch.stack([angle.cos(), angle.sin()], -1), settle)
 
 
 def per_agent(stack: PolicyStack):
@@ -50,7 +43,7 @@ def distil(preset: str, seed: int, iterations: int, episodes: int, noise: float,
     found = best_heading_search(config, layout, convoys_affordable(config))
     engine = BatchedMiningEngine(layout.config_for(config), layout, batch_size=episodes, dtype=torch.float32)
     single = BatchedMiningEngine(layout.config_for(config), layout, batch_size=1, dtype=torch.float32)
-    teacher = teacher_for(engine, found.headings, found.settle_density)
+    teacher = convoy_policy(engine.agent_classes, found.headings, found.settle_density)
     n_agents = engine.n_agents
     owner = engine.agent_classes[0].tolist() if shared else list(range(n_agents))  # agent j plays actor owner[j]
     torch.manual_seed(seed)
