@@ -30,6 +30,7 @@ import torch
 
 from mining_env.config import N_CLASSES, QUADRANT_HEADINGS, Layout, MiningConfig, ore_density
 from mining_env.engine import BatchedMiningEngine, Rollout, rollout
+from moiim.validation import is_int
 
 QUADRANT_DIRECTIONS = torch.tensor(QUADRANT_HEADINGS)
 
@@ -147,7 +148,7 @@ def best_heading_search(config: MiningConfig, layout: Layout, convoys: int = 1, 
     follows it, whichever convoy it is in (:func:`convoy_of_agents`). ``n_headings ** convoys *
     len(settle_densities)`` episodes."""
     for name, value in (("convoys", convoys), ("n_headings", n_headings)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        if not is_int(value) or value < 1:
             raise ValueError(f"{name}={value!r} is invalid: expected an integer >= 1")
     settles = _positive("settle_densities", settle_densities).reshape(-1)
     angles = torch.arange(n_headings, dtype=torch.float64) * (2 * math.pi / n_headings)
