@@ -255,6 +255,11 @@ of ``docs/ablation.csv`` (README, "Where the mainland stalls" and "What DDPG lea
 _TUNED_BASE = {"c1": "paper"}
 """``tuned-*``'s base where it is not ``shared-*``: on ``c1`` two convoys of a class need two headings, which
 one policy per class cannot play, and ``paper-c1`` with the options beats ``shared-c1``."""
+_TUNED_SHARED = dict(init_scale=3.0)
+"""What ``tuned-*`` changes of a ``shared-*`` base: initial actors scaled by 3, not 10, so that they move at about
+half speed instead of saturating, and an NS-ES step's absolute ``sigma`` changes their actions at least as much
+as one mainland mutation does in most periods, on every class and seed (issue 10's check; at 10, in a quarter of
+them). README, "Initial actors at half speed"."""
 
 
 def _presets() -> dict[str, TrainConfig]:
@@ -265,7 +270,9 @@ def _presets() -> dict[str, TrainConfig]:
         presets[f"paper-{env}"] = TrainConfig(env_preset=env, total_frames=1_500_000)
         presets[f"shared-{env}"] = TrainConfig(env_preset=env, total_frames=1_500_000, **_SHARED)
     for env in ENV_PRESETS:
-        presets[f"tuned-{env}"] = presets[f"{_TUNED_BASE.get(env, 'shared')}-{env}"].replace(**_LEARNING)
+        base = _TUNED_BASE.get(env, "shared")
+        presets[f"tuned-{env}"] = presets[f"{base}-{env}"].replace(**_LEARNING,
+                                                                 **(_TUNED_SHARED if base == "shared" else {}))
     presets["demo"] = TrainConfig(env_preset="c3", total_frames=250_000, checkpoint_every=10)
     return presets
 
@@ -277,10 +284,10 @@ PRESETS: dict[str, TrainConfig] = _presets()
 ``shared-*``: the same, with three [A] choices that let a team meet the coupling: one policy per class per team
 (``shared_class_policy``), a crossover that hands the elite's policies on whole (``crossover="team"``), and initial
 actors that move (``init_scale=10``).
-``tuned-*``: the best learner measured here, our choices on top of the paper's method: ``shared-*`` (``paper-c1``
-on ``c1``) with random immigrants (``immigrants=5``), a selection bonus for the ore value brought through the
-stages (``progress_bonus=0.01``) and DDPG's actor kept off saturation (``ddpg.action_l2=1``). Every field stays
-the paper's otherwise. The README's ladder table gives what each preset measured against random search.
+``tuned-*``: the best learner measured here, our choices on top of the paper's method: ``shared-*`` with its
+initial actors at ``init_scale=3`` (``paper-c1`` on ``c1``), with random immigrants (``immigrants=5``), a selection
+bonus for the ore value brought through the stages (``progress_bonus=0.01``) and DDPG's actor kept off saturation
+(``ddpg.action_l2=1``). Every field stays the paper's otherwise. The README's ladder table gives what each preset measured against random search.
 ``demo``: ``paper-c3`` for 250 k frames, about two minutes on one core (``make demo``), checkpointed every 10
 generations so that a killed demo resumes."""
 
