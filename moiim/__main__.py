@@ -18,7 +18,7 @@ from pathlib import Path
 import torch
 
 from moiim.config import NESTED_CONFIGS, PRESETS, RUN_CONTROL_FIELDS, TrainConfig, make_train_config
-from moiim.diagnostics import operator_summary
+from moiim.diagnostics import operator_checks, operator_summary
 from moiim.train import load_config, train
 
 
@@ -128,7 +128,10 @@ def main(argv: list[str] | None = None) -> int:
     diagnose.add_argument("runs", type=Path, nargs="+", help="run directories")
     args = parser.parse_args(argv)
     if args.command == "diagnose":
-        print(operator_summary(args.runs).to_string(index=False, float_format=lambda x: f"{x:.3f}"))
+        summary = operator_summary(args.runs)
+        print(summary.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
+        print()
+        print(operator_checks(summary).to_string(index=False))
         return 0
     if args.threads < 1:
         parser.error(f"--threads {args.threads}: expected an integer >= 1")

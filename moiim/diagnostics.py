@@ -118,3 +118,17 @@ def operator_summary(run_dirs: Sequence[str | os.PathLike]) -> pd.DataFrame:
                          "toward_ore": float(period.get("ddpg_toward_ore", pd.Series(math.nan)).median()),
                          "elite_lineage": float(lineage)})
     return pd.DataFrame(rows)
+
+
+MOST_PERIODS_CHECKS = {
+    "novel": "NS-ES product more novel than its parent",
+    "moves": "NS-ES product changes actions at least as much as one mainland mutation",
+}
+"""The checks of :func:`operator_summary` that ask for "in most periods" (issue 10), by column."""
+
+
+def operator_checks(summary: pd.DataFrame) -> pd.DataFrame:
+    """How many class-run pairs of an :func:`operator_summary` pass each of :data:`MOST_PERIODS_CHECKS`: the share
+    of periods above one half."""
+    return pd.DataFrame([{"check": text, "pairs_passing": int((summary[column] > 0.5).sum()), "pairs": len(summary)}
+                         for column, text in MOST_PERIODS_CHECKS.items()])

@@ -8,7 +8,7 @@ import torch
 
 from mining_env.config import QUADRANT_HEADINGS
 from moiim.diagnostics import (BEST_TEAM_COLUMNS, ISLAND_COLUMNS, MIN_QUADRANT_STATES, action_change,
-                               operator_summary, slot_shares, team_origins, toward_ore)
+                               operator_checks, operator_summary, slot_shares, team_origins, toward_ore)
 from moiim.policy import Actor, actor_to_vector, n_parameters
 from moiim.registry import PolicyRegistry
 from moiim.teams import Teams
@@ -130,4 +130,11 @@ def test_a_run_writes_its_island_diagnostics_and_best_teams(tmp_path, capsys):
     from moiim.__main__ import main
 
     assert main(["diagnose", str(tmp_path)]) == 0
-    assert "action_ratio" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "action_ratio" in printed and "pairs_passing" in printed
+
+
+def test_operator_checks_count_the_pairs_that_pass_in_more_than_half_of_their_periods():
+    summary = pd.DataFrame({"novel": [0.6, 0.5, 0.4], "moves": [1.0, 0.51, 0.0]})
+    checks = operator_checks(summary).set_index("check")
+    assert checks["pairs_passing"].tolist() == [1, 2] and (checks["pairs"] == 3).all()
