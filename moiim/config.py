@@ -258,8 +258,9 @@ one policy per class cannot play, and ``paper-c1`` with the options beats ``shar
 _TUNED_SHARED = dict(init_scale=3.0)
 """What ``tuned-*`` changes of a ``shared-*`` base: initial actors scaled by 3, not 10, so that they move at about
 half speed instead of saturating, and an NS-ES step's absolute ``sigma`` changes their actions at least as much
-as one mainland mutation does in most periods, on every class and seed (issue 10's check; at 10, in a quarter of
-them). README, "Initial actors at half speed"."""
+as one mainland mutation does in most periods, on every class and seed of ``c2`` to ``c4``
+(``moiim.diagnostics.operator_checks``; at 10, in 14 of the 45 class-seed pairs). README, "Initial actors at half
+speed"."""
 
 
 def _presets() -> dict[str, TrainConfig]:
@@ -287,7 +288,8 @@ actors that move (``init_scale=10``).
 ``tuned-*``: the best learner measured here, our choices on top of the paper's method: ``shared-*`` with its
 initial actors at ``init_scale=3`` (``paper-c1`` on ``c1``), with random immigrants (``immigrants=5``), a selection
 bonus for the ore value brought through the stages (``progress_bonus=0.01``) and DDPG's actor kept off saturation
-(``ddpg.action_l2=1``). Every field stays the paper's otherwise. The README's ladder table gives what each preset measured against random search.
+(``ddpg.action_l2=1``). Every field stays the paper's otherwise. The README's ladder table gives what each preset
+measured against random search.
 ``demo``: ``paper-c3`` for 250 k frames, about two minutes on one core (``make demo``), checkpointed every 10
 generations so that a killed demo resumes."""
 

@@ -124,7 +124,7 @@ MOST_PERIODS_CHECKS = {
     "novel": "NS-ES product more novel than its parent",
     "moves": "NS-ES product changes actions at least as much as one mainland mutation",
 }
-"""The checks of :func:`operator_summary` that ask for "in most periods" (issue 10), by column."""
+"""The acceptance checks of the islands' NS-ES that ask for "in most periods", by column of :func:`operator_summary`."""
 
 
 def operator_checks(summary: pd.DataFrame) -> pd.DataFrame:

@@ -6,10 +6,11 @@
 
 An NS-ES step (``moiim.novelty_es``, alg. 1) estimates the gradient of the Gaussian-smoothed novelty from ``Z``
 perturbations ``theta +- sigma eps``; the estimate carries information only where the novelty is close to linear
-over the cloud of perturbations. For each run (its final checkpoint), each class and ``--draws`` ES parents drawn
-as the run draws them (its sampling strategy ``chi``; parent ``d`` from ``numpy.random.default_rng(d)``), the parent
-and ``--pairs`` mirrored pairs of perturbations play one episode each in the parent's ES team, as an ES step plays
-them, for each ``sigma`` of ``--sigmas`` (in the run's ``ESConfig.noise_scale`` units). Per parent and ``sigma``:
+over the cloud of perturbations. For each run (its checkpoint, whose frames the table records), each class and
+``--draws`` ES parents drawn as the run draws them (its sampling strategy ``chi``; parent ``d`` from
+``numpy.random.default_rng(d)``), the parent and ``--pairs`` mirrored pairs of perturbations play one episode each
+in the parent's ES team, as an ES step plays them, for each ``sigma`` of ``--sigmas`` (in the run's
+``ESConfig.noise_scale`` units). Per parent and ``sigma``:
 
 * ``latent_move``: mean distance in the island's latent space (standardised: 1 is one standard deviation of the
   buffer's behaviours) from the parent's descriptor to a perturbation's: how much behaviour moves;
@@ -161,8 +162,8 @@ def main() -> None:
         for island in run.islands:
             for draw in range(args.draws):
                 island.draw_parent(run.registry, run.target, np.random.default_rng(draw))
-                key = {"run": name, "rung": run.config.env_preset, "class": CLASS_NAMES[island.cls],
-                       "parent": island.es_parent}
+                key = {"run": name, "frames": run.frames, "rung": run.config.env_preset,
+                       "class": CLASS_NAMES[island.cls], "parent": island.es_parent}
                 for sigma in args.sigmas:
                     rows.append({**key, "perturbation": "es", "sigma": sigma,
                                  **landscape(run, island, es, sigma, args.pairs, draw)})
