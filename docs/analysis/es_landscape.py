@@ -58,7 +58,7 @@ from mining_env.config import CLASS_NAMES  # noqa: E402
 from moiim.island import Island  # noqa: E402
 from moiim.mainland import mutate  # noqa: E402
 from moiim.novelty_es import ESConfig, draw_noise, es_step, knn_novelty, perturbed  # noqa: E402
-from moiim.storage import load_checkpoint  # noqa: E402
+from moiim.storage import load_checkpoint, write_csv_atomic  # noqa: E402
 from moiim.train import CHECKPOINT, MOIIM  # noqa: E402
 
 DIVERGED = 1e-3
@@ -81,9 +81,13 @@ def moved(descriptors: torch.Tensor, next_obs: torch.Tensor, refined: np.ndarray
             "refined_down": float((refined[1:] < refined[0]).mean())}
 
 
+def archive_without_parent(island: Island) -> torch.Tensor:
+    """The descriptors of ``A^N`` but the ES parent's, against which every novelty here is measured."""
+    return torch.from_numpy(island.novelty.descriptors[island.novelty.ids != island.es_parent]).double()
+
+
 def novelty_without_parent(island: Island, descriptors: torch.Tensor, k: int) -> torch.Tensor:
-    others = island.novelty.descriptors[island.novelty.ids != island.es_parent]
-    return knn_novelty(descriptors.double(), torch.from_numpy(others).double(), k)
+    return knn_novelty(descriptors.double(), archive_without_parent(island), k)
 
 
 def landscape(run: MOIIM, island: Island, es: ESConfig, sigma: float, pairs: int, seed: int) -> dict[str, float]:
@@ -111,7 +115,7 @@ def climb(run: MOIIM, island: Island, es: ESConfig, population: int, steps: int,
     novelties are handed to the perturbations in a random order, a step of the same size that ignores them."""
     config = dataclasses.replace(es, population=population, lr=es.lr * math.sqrt(population / es.population))
     theta, generator = island.es_theta, torch.Generator().manual_seed(seed)
-    archive = torch.from_numpy(island.novelty.descriptors[island.novelty.ids != island.es_parent]).float()
+    archive = archive_without_parent(island).float()
     order = np.random.default_rng(seed)
 
     def describe(vectors: torch.Tensor) -> tuple[torch.Tensor, int]:
@@ -176,7 +180,7 @@ def main() -> None:
         print(f"{name}: done", flush=True)
     table = pd.DataFrame(rows)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(args.out, index=False)
+    write_csv_atomic(args.out, table)
     plot(table, own_sigma, args.out.with_suffix(".png"))
     pd.set_option("display.width", 200)
     pd.set_option("display.max_columns", None)
@@ -184,7 +188,7 @@ def main() -> None:
     print(table.fillna({"sigma": 0}).groupby(["rung", "perturbation", "sigma"])[measures].mean().round(3))
     if climbs:
         climbed = pd.DataFrame(climbs)
-        climbed.to_csv(args.out.with_name(args.out.stem + "_climb.csv"), index=False)
+        write_csv_atomic(args.out.with_name(args.out.stem + "_climb.csv"), climbed)
         climbed["ends_higher"] = climbed.novelty_end > climbed.novelty_start
         print(climbed.groupby(["rung", "shuffled", "population"])[["novelty_start", "novelty_end", "ends_higher",
                                                         "steps_up"]].mean().round(3))
