@@ -200,6 +200,10 @@ class NoveltyArchive:
         """Alg. 4, line 2: describe every member again in the retrained latent space."""
         self._descriptors[:self._n] = _describe(describe, self.ids, self.latent_dim)
 
+    def descriptors_without(self, pid: int) -> np.ndarray:
+        """Every member's descriptor but ``pid``'s: what a member's own novelty is measured against."""
+        return self.descriptors[self.ids != int(pid)]
+
     def novelty(self, descriptors: Any, k: int = 10) -> np.ndarray:
         """``eta`` of each query row ``(q, L)``: the mean Euclidean distance to its ``k`` nearest members (paper
         section 2), or to all members when the archive holds fewer than ``k`` (``moiim.novelty_es.knn_novelty``,

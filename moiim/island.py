@@ -215,7 +215,7 @@ class Island:
         come first in the population). Its novelty is measured against ``A^N`` without itself."""
         parent = self.es_parent
         descriptors = self.describe(np.array([parent, es_id])).double()
-        others = torch.from_numpy(self.novelty.descriptors[self.novelty.ids != parent])
+        others = torch.from_numpy(self.novelty.descriptors_without(parent))
         novelty = knn_novelty(descriptors, others, self.config.es.k).tolist() if len(others) else [np.nan] * 2
         _, team, slots = self.es_team
         parent_theta = team[int(slots[0])]  # its weights may be released by now; its team keeps them

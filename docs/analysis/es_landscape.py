@@ -83,7 +83,7 @@ def moved(descriptors: torch.Tensor, next_obs: torch.Tensor, refined: np.ndarray
 
 def archive_without_parent(island: Island) -> torch.Tensor:
     """The descriptors of ``A^N`` but the ES parent's, against which every novelty here is measured."""
-    return torch.from_numpy(island.novelty.descriptors[island.novelty.ids != island.es_parent]).double()
+    return torch.from_numpy(island.novelty.descriptors_without(island.es_parent)).double()
 
 
 def novelty_without_parent(island: Island, descriptors: torch.Tensor, k: int) -> torch.Tensor:

@@ -85,6 +85,8 @@ def test_novelty_known_answer_and_k_larger_than_the_archive():
     np.testing.assert_allclose(archive.novelty(queries, k=1), [0.0, 3.0])
     np.testing.assert_allclose(archive.novelty(queries, k=2), [0.5, 3.0])  # (0 + 1) / 2, (3 + 3) / 2
     np.testing.assert_allclose(archive.novelty(queries, k=10), [(0 + 5 + 1) / 3, (4 + 3 + 3) / 3])
+    np.testing.assert_array_equal(archive.descriptors_without(1), [[0.0, 0.0], [0.0, 1.0]])
+    np.testing.assert_array_equal(archive.descriptors_without(9), archive.descriptors)  # not a member: all
 
 
 def test_novelty_matches_brute_force_on_random_points():
