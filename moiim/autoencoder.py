@@ -54,6 +54,7 @@ from torch.nn import functional as F
 
 from mining_env.config import ACT_DIM, OBS_DIM
 from moiim.buffers import TrajectoryBuffer
+from moiim.flat_parameters import flatten_parameters, zero_grad
 from moiim.validation import check, is_int
 
 LATENT_DIM = 2
@@ -133,9 +134,9 @@ class BehaviourAutoencoder:
             torch.manual_seed(seed)
             self.encoder = _mlp(sizes).to(device)
             self.decoder = _mlp(sizes[::-1]).to(device)
-        # foreach: the multi-tensor Adam, exactly the default per-tensor loop's result on the CPU, in fewer calls.
-        self.optimizer = torch.optim.Adam([*self.encoder.parameters(), *self.decoder.parameters()], lr=config.lr,
-                                          foreach=True)
+        # Adam on one flat tensor: the per-tensor result, in one kernel per operation (moiim.flat_parameters).
+        self._parameters = flatten_parameters(self.encoder, self.decoder)
+        self.optimizer = torch.optim.Adam([self._parameters], lr=config.lr)
         # Normalisers, set by retrain: inputs (x - in_mean) / in_std, latent (z - z_mean) / z_std.
         n_in = sizes[0]
         self._stats = {"in_mean": torch.zeros(n_in, device=device), "in_std": torch.ones(n_in, device=device),
@@ -200,7 +201,7 @@ class BehaviourAutoencoder:
             idx = torch.randint(len(x), (self.config.batch_size,), generator=generator, device=generator.device)
             batch = x.index_select(0, idx.to(self.device))  # the rows x[idx], without advanced indexing's overhead
             loss = F.mse_loss(self.decoder(self.encoder(batch)), batch)
-            self.optimizer.zero_grad()
+            zero_grad(self._parameters)
             loss.backward()
             self.optimizer.step()
         with torch.no_grad():

@@ -56,6 +56,7 @@ from torch.nn import functional as F
 
 from mining_env.config import ACT_DIM, OBS_DIM
 from moiim.buffers import TrajectoryBuffer
+from moiim.flat_parameters import flatten_parameters, zero_grad
 from moiim.policy import HIDDEN_SIZES, Actor, actor_to_vector, vector_to_actor
 from moiim.validation import check
 
@@ -134,18 +135,6 @@ class DDPGStats(NamedTuple):
     q_mean: float
 
 
-@torch.no_grad()
-def _polyak(target: nn.Module, source: nn.Module, tau: float) -> None:
-    # One call for all tensors: the same lerp_ per tensor, without a Python loop.
-    torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
-
-
-def _adam(parameters, lr: float) -> torch.optim.Adam:
-    """Adam with the multi-tensor implementation: on the CPU it computes exactly what the default per-tensor loop
-    does (the same kernels, tensor by tensor) with a few calls per step instead of a dozen per parameter."""
-    return torch.optim.Adam(parameters, lr=lr, foreach=True)
-
-
 class DDPGLearner:
     """One island's DDPG: a persistent critic, and an actor that each :meth:`train` may restart from a vector."""
 
@@ -157,7 +146,10 @@ class DDPGLearner:
             self.critic = Critic(config.critic_hidden).to(device)
             actor = Actor(self.actor_hidden).to(device)
         self.critic_target = copy.deepcopy(self.critic)
-        self.critic_optimizer = _adam(self.critic.parameters(), config.critic_lr)
+        # Each network on one flat tensor (moiim.flat_parameters): Adam's step and the Polyak average are one
+        # kernel per operation, with the per-tensor result.
+        self._critic, self._critic_target = flatten_parameters(self.critic), flatten_parameters(self.critic_target)
+        self.critic_optimizer = torch.optim.Adam([self._critic], lr=config.critic_lr)
         self._set_actor(actor)
 
     @property
@@ -167,7 +159,8 @@ class DDPGLearner:
     def _set_actor(self, actor: Actor) -> None:
         self.actor = actor
         self.actor_target = copy.deepcopy(actor)
-        self.actor_optimizer = _adam(self.actor.parameters(), self.config.actor_lr)
+        self._actor, self._actor_target = flatten_parameters(self.actor), flatten_parameters(self.actor_target)
+        self.actor_optimizer = torch.optim.Adam([self._actor], lr=self.config.actor_lr)
 
     def actor_vector(self) -> torch.Tensor:
         """The current actor's flat vector (a copy)."""
@@ -201,7 +194,7 @@ class DDPGLearner:
                 target = utility + cfg.gamma * not_done * self.critic_target(next_obs, self.actor_target(next_obs))
             q = self.critic(obs, actions)
             critic_loss = F.mse_loss(q, target)
-            self.critic_optimizer.zero_grad()
+            zero_grad(self._critic)
             critic_loss.backward()
             self.critic_optimizer.step()
 
@@ -209,12 +202,13 @@ class DDPGLearner:
             actor_loss = -self.critic(obs, action).mean()
             if cfg.action_l2:
                 actor_loss = actor_loss + cfg.action_l2 * action.pow(2).mean()
-            self.actor_optimizer.zero_grad()
+            zero_grad(self._actor)
             actor_loss.backward()  # also fills the critic's grads; the critic's next zero_grad clears them
             self.actor_optimizer.step()
 
-            _polyak(self.critic_target, self.critic, cfg.tau)
-            _polyak(self.actor_target, self.actor, cfg.tau)
+            with torch.no_grad():  # Polyak averaging of the targets
+                self._critic_target.lerp_(self._critic, cfg.tau)
+                self._actor_target.lerp_(self._actor, cfg.tau)
             totals += torch.stack([critic_loss.detach(), actor_loss.detach(), q.detach().mean()])
         means = (totals / len(minibatches)).tolist() if minibatches else [float("nan")] * 3
         return self.actor_vector(), DDPGStats(*means)

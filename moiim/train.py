@@ -52,9 +52,10 @@ from moiim.teams import Teams, sample_teams
 _log = logging.getLogger("moiim")
 
 CHECKPOINT = "checkpoint.pt"
-CHECKPOINT_FORMAT = 3
+CHECKPOINT_FORMAT = 4
 """Bumped whenever a checkpoint's content changes meaning (2: the islands record every slot a policy plays;
-3: the diagnostics of ``islands.csv`` and ``best_teams.csv``)."""
+3: the diagnostics of ``islands.csv`` and ``best_teams.csv``; 4: the islands' Adam states are one flat tensor per
+network, ``moiim.flat_parameters``)."""
 
 
 class MOIIM:
