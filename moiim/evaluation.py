@@ -6,7 +6,8 @@ never interact, so each batch's outcome is the one it would have alone (bit for 
 
 A team's agents play the run's fixed layout: the ores, the start positions and the observation radii of its
 slots come from the layout, the classes from the team (compositions differ between teams, SPEC 3). Every agent
-has its own weights: the ``B * S`` flat vectors of a batch of teams become one ``PolicyStack``.
+has its own weights: the ``B * S`` flat vectors of a batch of teams become one ``GroupedPolicyStack``, which runs
+an actor that plays several slots once per step for all of them.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import torch
 
 from mining_env.config import Layout, MiningConfig, fitness_bounds, normalise_fitness
 from mining_env.engine import BatchedMiningEngine, Rollout, rollout
-from moiim.policy import PolicyStack
+from moiim.policy import GroupedPolicyStack
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,9 +69,12 @@ class TeamEvaluator:
                              "per slot of the layout")
         return [dataclasses.replace(self.layout, agent_classes=row) for row in classes]
 
-    def evaluate(self, classes: np.ndarray, vectors: torch.Tensor, record: bool = False) -> Evaluation:
+    def evaluate(self, classes: np.ndarray, vectors: torch.Tensor, record: bool = False,
+                 segments: np.ndarray | None = None) -> Evaluation:
         """Play ``B`` teams: ``classes (B, S)`` the class of each slot, ``vectors (B * S, D)`` the flat weights of
-        each slot's policy, team-major (team 0's slots first)."""
+        each slot's policy, team-major (team 0's slots first). ``segments (B,)``: teams of different segments do
+        not share the products of a repeated actor (``moiim.policy.GroupedPolicyStack``), so that each segment
+        plays as it would alone."""
         classes = np.asarray(classes, dtype=np.int64)
         layouts = self._layouts(classes)
         batch = len(layouts)
@@ -82,7 +86,8 @@ class TeamEvaluator:
                                                                 dtype=self.dtype)
         else:
             engine.set_layouts(layouts)
-        stack = PolicyStack.from_vectors(vectors.to(self.device, self.dtype))
+        rows_segment = None if segments is None else np.repeat(segments, self.layout.n_agents)
+        stack = GroupedPolicyStack(vectors.to(self.device, self.dtype), segments=rows_segment)
         result = rollout(engine, stack.act_teams, record=record)
         phi = result.team_fitness.double().cpu().numpy()
         return Evaluation(phi=phi, phi_normalised=normalise_fitness(phi, self.bounds),
@@ -94,7 +99,8 @@ class TeamEvaluator:
                           record: bool = False) -> list[Evaluation]:
         """:meth:`evaluate` each ``(classes, vectors)`` of ``batches`` in one engine call: one :class:`Evaluation`
         per batch, the one it would have alone."""
+        segments = np.concatenate([np.full(len(classes), i) for i, (classes, _) in enumerate(batches)])
         together = self.evaluate(np.concatenate([np.asarray(classes) for classes, _ in batches]),
-                                 torch.cat([vectors for _, vectors in batches]), record=record)
+                                 torch.cat([vectors for _, vectors in batches]), record=record, segments=segments)
         ends = np.cumsum([len(classes) for classes, _ in batches]).tolist()
         return [together.teams(slice(start, end)) for start, end in zip([0] + ends[:-1], ends)]

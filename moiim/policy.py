@@ -3,7 +3,8 @@
 An actor maps the 20 sensor values to the 3 actions: ``20 -> 64 -> 64 -> 64 -> 3``, ReLU, tanh output (SPEC 2).
 The evolutionary operators work on flat vectors, gradient learners on modules, and rollouts on a
 :class:`PolicyStack`, where ``P`` actors' weights are stacked so that one batched matrix product per layer runs
-all of them. The three views convert losslessly:
+all of them (:class:`GroupedPolicyStack` when actors repeat across rows: each once, its rows in one product). The
+three views convert losslessly:
 
     vec = actor_to_vector(actor)            # (D,)
     stack = PolicyStack.from_vectors(vecs)  # rows in the order of vecs
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -170,3 +172,74 @@ class PolicyStack:
                              f"teams * agents = {len(self)} rows of this stack")
         x = obs.reshape(b * s, 1, obs.shape[2]).to(self.weights[0].dtype)
         return self(x).reshape(b, s, -1)
+
+
+def distinct_rows(vectors: torch.Tensor, segments: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Group the equal rows of ``vectors (P, D)``: ``inverse (P,)``, the group of each row, and ``first (U,)``, the
+    first row of each group, groups in the order of their first rows. With ``segments (P,)``, rows of different
+    segments never share a group.
+
+    Rows are keyed by a hash of the bits of 64 evenly spaced coordinates and each row is then compared with the
+    first row of its key, bit for bit; a row that differs (a collision) gets a group of its own."""
+    p, d = vectors.shape
+    segments = np.zeros(p, dtype=np.int64) if segments is None else np.asarray(segments, dtype=np.int64)
+    columns = torch.from_numpy(np.unique(np.linspace(0, d - 1, min(d, 64)).astype(np.int64)))
+    bits = vectors[:, columns.to(vectors.device)].cpu().numpy().view(np.uint32).astype(np.uint64)
+    powers = np.uint64(1_000_003) ** np.arange(1, bits.shape[1] + 1, dtype=np.uint64)  # wraps mod 2^64
+    keys = segments.astype(np.uint64) + (bits * powers).sum(axis=1)
+    _, key_of_row = np.unique(keys, return_inverse=True)
+    first_of_key = np.full(p, p, dtype=np.int64)
+    np.minimum.at(first_of_key, key_of_row.reshape(-1), np.arange(p))
+    leader = first_of_key[key_of_row.reshape(-1)]
+    for row in np.flatnonzero(leader != np.arange(p)):
+        if not torch.equal(vectors[row], vectors[leader[row]]):
+            leader[row] = row
+    first, inverse = np.unique(leader, return_inverse=True)
+    return inverse.reshape(-1), first
+
+
+class GroupedPolicyStack:
+    """The policy of ``P`` rows of actors in which actors repeat (a class's shared policy, the unchanged slots of
+    the ES teams): each distinct actor's weights are stored once and all its rows go through them in one product.
+
+    Actors are bucketed by their number of rows, rounded up to a power of two (the bucket's rows padded), and each
+    bucket is one :class:`PolicyStack` product per layer, ``(U_b, m_b, 20) -> (U_b, m_b, 3)``. Why: a step's cost
+    is the weights read per row, so ``P`` rows of ``U`` distinct actors cost about ``U`` rows. A row's actions
+    depend on its actor, its observation and its bucket's ``m_b`` (the product sums in another order for more than
+    two rows), so they are fixed by the batch and its ``segments`` (:func:`distinct_rows`): rows of different
+    segments never share an actor, so a segment's actions do not depend on the other segments of the batch.
+    """
+
+    def __init__(self, vectors: torch.Tensor, hidden: Sequence[int] = HIDDEN_SIZES,
+                 segments: np.ndarray | None = None):
+        vectors = torch.as_tensor(vectors)
+        inverse, first = distinct_rows(vectors, segments)
+        self.n_rows, self.n_actors = len(inverse), len(first)
+        counts = np.bincount(inverse, minlength=len(first))
+        width = 2 ** np.ceil(np.log2(counts)).astype(np.int64)  # the bucket of each actor
+        rows_by_actor = np.split(np.argsort(inverse, kind="stable"), np.cumsum(counts)[:-1])
+        self._buckets: list[tuple[PolicyStack, torch.Tensor]] = []
+        for m in np.unique(width):
+            actors = np.flatnonzero(width == m)
+            rows = np.full((len(actors), m), self.n_rows, dtype=np.int64)  # row n_rows: padding
+            for i, actor in enumerate(actors):
+                rows[i, :counts[actor]] = rows_by_actor[actor]
+            stack = PolicyStack.from_vectors(vectors[torch.from_numpy(first[actors]).to(vectors.device)], hidden)
+            self._buckets.append((stack, torch.from_numpy(rows).to(vectors.device)))
+        self.dtype = vectors.dtype
+
+    @torch.no_grad()
+    def act_teams(self, obs: torch.Tensor) -> torch.Tensor:
+        """``obs (B, S, 20) -> actions (B, S, 3)``, rows team-major as :meth:`PolicyStack.act_teams`."""
+        b, s = obs.shape[0], obs.shape[1]
+        if obs.ndim != 3 or b * s != self.n_rows:
+            raise ValueError(f"obs has shape {tuple(obs.shape)}; expected (teams, agents, {OBS_DIM}) with "
+                             f"teams * agents = {self.n_rows} rows of this stack")
+        if self.n_actors == self.n_rows:  # no actor repeats: the rows are the one bucket's, in order
+            return self._buckets[0][0].act_teams(obs)
+        x = obs.reshape(b * s, -1).to(self.dtype)
+        x = torch.cat([x, x.new_zeros(1, x.shape[1])])
+        actions = x.new_empty(b * s + 1, ACT_DIM)
+        for stack, rows in self._buckets:
+            actions[rows.flatten()] = stack(x[rows]).flatten(0, 1)  # the padding rows all land on the last row
+        return actions[:-1].reshape(b, s, ACT_DIM)

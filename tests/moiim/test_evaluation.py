@@ -8,12 +8,16 @@ from moiim.policy import random_vectors
 
 
 def test_batches_evaluated_together_get_what_each_gets_alone_bit_for_bit():
+    """Actors repeat within and across the batches (as a shared class policy and the ES teams' unchanged slots
+    do), so that an actor's rows are grouped into one product (moiim.policy.GroupedPolicyStack) in a batch but
+    never across batches."""
     env = make_train_config("paper-c1").env_config().replace(max_steps=12)
     layout = layout_for_seed(env)
     evaluator = TeamEvaluator(env, layout)
     rng, generator = np.random.default_rng(0), torch.Generator().manual_seed(0)
-    batches = [(rng.integers(0, 3, (b, layout.n_agents)), random_vectors(b * layout.n_agents, generator, scale=5.0))
-               for b in (4, 1, 3)]
+    actors = random_vectors(6, generator, scale=5.0)
+    batches = [(rng.integers(0, 3, (b, layout.n_agents)),
+                actors[torch.from_numpy(rng.integers(0, 6, b * layout.n_agents))]) for b in (4, 1, 3)]
     together = evaluator.evaluate_together(batches, record=True)
     for (classes, vectors), shared in zip(batches, together):
         alone = evaluator.evaluate(classes, vectors, record=True)

@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 
 from mining_env.config import make_config, sample_layout
 from mining_env.engine import BatchedMiningEngine, rollout
-from moiim.policy import Actor, PolicyStack, actor_to_vector, n_parameters, random_vectors, vector_to_actor
+from moiim.policy import (Actor, GroupedPolicyStack, PolicyStack, actor_to_vector, distinct_rows, n_parameters,
+                          random_vectors, vector_to_actor)
 
 
 def _vectors(n, seed=0, dtype=torch.float32):
@@ -99,3 +100,33 @@ def test_random_vectors_scale_multiplies_the_init_bounds():
     torch.testing.assert_close(random_vectors(4, torch.Generator().manual_seed(0), scale=10.0), 10 * base)
     with pytest.raises(ValueError, match="scale=0"):
         random_vectors(4, torch.Generator().manual_seed(0), scale=0)
+
+
+def test_distinct_rows_groups_equal_rows_within_segments_in_order_of_first_rows():
+    a, b, c = _vectors(3, 4)
+    vectors = torch.stack([a, b, a, c, b, b])
+    inverse, first = distinct_rows(vectors)
+    assert inverse.tolist() == [0, 1, 0, 2, 1, 1] and first.tolist() == [0, 1, 3]
+    inverse, first = distinct_rows(vectors, segments=np.array([0, 0, 1, 1, 1, 0]))
+    assert inverse.tolist() == [0, 1, 2, 3, 4, 1] and first.tolist() == [0, 1, 2, 3, 4]
+    nearly_a = a.clone()
+    nearly_a[-1] = torch.nextafter(a[-1], torch.tensor(2.0))  # one ulp away: another actor
+    assert distinct_rows(torch.stack([a, nearly_a, a]))[0].tolist() == [0, 1, 0]
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.integers(0, 5), min_size=1, max_size=40), st.integers(0, 2**31 - 1))
+def test_grouped_stack_acts_as_the_plain_stack_and_repeats_no_row(actor_of_row, seed):
+    """Any pattern of repeated actors: the same actions as one row per agent (to float rounding: an actor with
+    more than two rows sums in another order), and exactly those of a row alone when its actor has at most two."""
+    actors = _vectors(6, seed)
+    rows = torch.tensor(actor_of_row)
+    obs = torch.rand(len(rows), 1, 20, generator=torch.Generator().manual_seed(seed)) * 5
+    grouped = GroupedPolicyStack(actors[rows])
+    assert grouped.n_actors == len(set(actor_of_row))
+    want = PolicyStack.from_vectors(actors[rows]).act_teams(obs)
+    got = grouped.act_teams(obs)
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-6)
+    counts = np.bincount(actor_of_row)
+    few = torch.from_numpy(counts[actor_of_row] <= 2)
+    assert torch.equal(got[few], want[few])
