@@ -199,11 +199,13 @@ class DDPGLearner:
             self.critic_optimizer.step()
 
             action = self.actor(obs)
+            self.critic.requires_grad_(False)  # the actor's loss needs no critic gradient: skip computing one
             actor_loss = -self.critic(obs, action).mean()
+            self.critic.requires_grad_(True)
             if cfg.action_l2:
                 actor_loss = actor_loss + cfg.action_l2 * action.pow(2).mean()
             zero_grad(self._actor)
-            actor_loss.backward()  # also fills the critic's grads; the critic's next zero_grad clears them
+            actor_loss.backward()
             self.actor_optimizer.step()
 
             with torch.no_grad():  # Polyak averaging of the targets
