@@ -126,9 +126,11 @@ def main(argv: list[str] | None = None) -> int:
     diagnose = commands.add_parser("diagnose", help="print whether each island operator does its job, per run "
                                                     "and class (moiim.diagnostics.operator_summary)")
     diagnose.add_argument("runs", type=Path, nargs="+", help="run directories")
+    diagnose.add_argument("--frames", type=float, default=None,
+                          help="only the generations within this many frames (default: the whole run)")
     args = parser.parse_args(argv)
     if args.command == "diagnose":
-        summary = operator_summary(args.runs)
+        summary = operator_summary(args.runs, args.frames)
         print(summary.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
         print()
         print(operator_checks(summary).to_string(index=False))

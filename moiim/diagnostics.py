@@ -94,8 +94,10 @@ def team_origins(registry: PolicyRegistry, ids: np.ndarray) -> dict[str, Any]:
     return counts
 
 
-def operator_summary(run_dirs: Sequence[str | os.PathLike]) -> pd.DataFrame:
-    """Per run and class, from ``islands.csv`` and ``metrics.csv``: whether each island operator does its job.
+def operator_summary(run_dirs: Sequence[str | os.PathLike], frames: float | None = None) -> pd.DataFrame:
+    """Per run and class, from ``islands.csv`` and ``metrics.csv``: whether each island operator does its job, over
+    the whole run or, with ``frames``, over its generations within that many frames (to compare runs at equal
+    frames).
 
     ``novel``: share of periods whose ES product is more novel against ``A^N`` than its parent;
     ``moves``: share of periods whose ES product changes its parent's actions at least as much as one mainland
@@ -106,8 +108,11 @@ def operator_summary(run_dirs: Sequence[str | os.PathLike]) -> pd.DataFrame:
     slots held by island products or their descendants over the run (the same for every class of a run)."""
     rows = []
     for run_dir in map(Path, run_dirs):
-        islands = pd.read_csv(run_dir / "islands.csv")
-        lineage = pd.read_csv(run_dir / "metrics.csv")["elite_slots_island_lineage"].mean()
+        islands, metrics = pd.read_csv(run_dir / "islands.csv"), pd.read_csv(run_dir / "metrics.csv")
+        if frames is not None:
+            metrics = metrics[metrics["frames"] <= frames]
+            islands = islands[islands["generation"] <= metrics["generation"].max()]
+        lineage = metrics["elite_slots_island_lineage"].mean()
         for name, period in islands.groupby("class", sort=False):
             ratio = period["es_action_change"] / period["mutation_action_change"]
             rows.append({"run": f"{run_dir.parent.name}/{run_dir.name}", "class": name, "periods": len(period),

@@ -124,6 +124,8 @@ def test_a_run_writes_its_island_diagnostics_and_best_teams(tmp_path, capsys):
         or summary["toward_ore"].isna().iloc[0]
     rover = islands[islands["class"] == "rover"]
     assert summary["moves"].iloc[0] == (rover["es_action_change"] >= rover["mutation_action_change"]).mean()
+    first = metrics["frames"].iloc[periods[0] - 1]  # the frames at the end of the first period's generation
+    assert (operator_summary([tmp_path], frames=first)["periods"] == 1).all()
     islands.drop(columns=["ddpg_toward_ore", "ddpg_saturation"]).to_csv(tmp_path / "islands.csv", index=False)
     assert operator_summary([tmp_path])["toward_ore"].isna().all()  # a run from before the measure was taken
 
