@@ -15,7 +15,8 @@ optimizer then steps the flat tensor::
     optimizer.step()
 
 Adam and ``lerp_`` are element-wise, so stepping the flat tensor computes bit for bit what stepping each
-parameter computes (``tests/moiim/test_flat_parameters.py`` checks it on the autoencoder and DDPG).
+parameter computes (``tests/moiim/test_flat_parameters.py`` checks it against per-tensor Adam, on DDPG's pattern of
+two networks, and against per-tensor ``lerp_``; a seeded MOI-IM run is the same run with and without it).
 """
 
 from __future__ import annotations

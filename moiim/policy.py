@@ -205,9 +205,10 @@ class GroupedPolicyStack:
     Actors are bucketed by their number of rows, rounded up to a power of two (the bucket's rows padded), and each
     bucket is one :class:`PolicyStack` product per layer, ``(U_b, m_b, 20) -> (U_b, m_b, 3)``. Why: a step's cost
     is the weights read per row, so ``P`` rows of ``U`` distinct actors cost about ``U`` rows. A row's actions
-    depend on its actor, its observation and its bucket's ``m_b`` (the product sums in another order for more than
-    two rows), so they are fixed by the batch and its ``segments`` (:func:`distinct_rows`): rows of different
-    segments never share an actor, so a segment's actions do not depend on the other segments of the batch.
+    depend on its actor, its observation and its bucket's ``m_b`` (a product of several rows may sum in another
+    order than one of one row; with this machine's MKL, for more than two), so they are fixed by the batch and its
+    ``segments`` (:func:`distinct_rows`): rows of different segments never share an actor, so a segment's actions
+    do not depend on the other segments of the batch.
     """
 
     def __init__(self, vectors: torch.Tensor, hidden: Sequence[int] = HIDDEN_SIZES,
