@@ -290,7 +290,7 @@ initial actors at ``init_scale=3`` (``paper-c1`` on ``c1``), with random immigra
 bonus for the ore value brought through the stages (``progress_bonus=0.01``) and DDPG's actor kept off saturation
 (``ddpg.action_l2=1``). Every field stays the paper's otherwise. The README's ladder table gives what each preset
 measured against random search.
-``demo``: ``paper-c3`` for 250 k frames, about two minutes on one core (``make demo``), checkpointed every 10
+``demo``: ``paper-c3`` for 250 k frames, about a minute on one core (``make demo``), checkpointed every 10
 generations so that a killed demo resumes."""
 
 
