@@ -187,10 +187,8 @@ def distinct_rows(vectors: torch.Tensor, segments: np.ndarray | None = None) -> 
     bits = vectors[:, columns.to(vectors.device)].cpu().numpy().view(np.uint32).astype(np.uint64)
     powers = np.uint64(1_000_003) ** np.arange(1, bits.shape[1] + 1, dtype=np.uint64)  # wraps mod 2^64
     keys = segments.astype(np.uint64) + (bits * powers).sum(axis=1)
-    _, key_of_row = np.unique(keys, return_inverse=True)
-    first_of_key = np.full(p, p, dtype=np.int64)
-    np.minimum.at(first_of_key, key_of_row.reshape(-1), np.arange(p))
-    leader = first_of_key[key_of_row.reshape(-1)]
+    _, first_of_key, key_of_row = np.unique(keys, return_index=True, return_inverse=True)
+    leader = first_of_key[key_of_row.reshape(-1)]  # return_index: each key's first row
     for row in np.flatnonzero(leader != np.arange(p)):
         if not torch.equal(vectors[row], vectors[leader[row]]):
             leader[row] = row
