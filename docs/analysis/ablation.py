@@ -10,7 +10,8 @@ preset it differs from in the fewest fields is
 its base, and those fields are its changes. The bases' own runs are taken from ``--bases`` (the ladder's table of
 ``docs/analysis/moiim_ladder.py``, same seeds and budgets) where they are not among the runs. Writes one row per
 variant and seed (the best refined fraction within each budget the run reached) to ``--out`` and prints, per
-variant, the mean and range over seeds.
+variant, the mean and range over seeds. The table accumulates: a variant of the ``--out`` already there that has no
+run under ``--runs`` (its runs were made on another machine) keeps its stored rows.
 """
 
 from __future__ import annotations
@@ -69,6 +70,12 @@ def with_bases(runs: pd.DataFrame, bases: pd.DataFrame) -> pd.DataFrame:
     return pd.concat([rows[[c for c in runs if c in rows]], runs], ignore_index=True)
 
 
+def with_stored(runs: pd.DataFrame, stored: pd.DataFrame) -> pd.DataFrame:
+    """``runs`` and the rows of ``stored`` whose variant has none there, sorted by variant and seed."""
+    kept = stored[~stored["variant"].isin(runs["variant"])]
+    return pd.concat([kept, runs], ignore_index=True).sort_values(["variant", "seed"], ignore_index=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=Path, default=Path("runs/ablation"))
@@ -78,6 +85,8 @@ def main() -> None:
     runs = table(args.runs)
     if args.bases.exists():
         runs = with_bases(runs, pd.read_csv(args.bases))
+    if args.out.exists():
+        runs = with_stored(runs, pd.read_csv(args.out))
     runs = runs.dropna(axis=1, how="all")  # a budget no run reached
     write_csv_atomic(args.out, runs)
     columns = [c for c in runs if c.startswith("best_refined")]
