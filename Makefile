@@ -33,14 +33,14 @@ figures: $(STAMP)
 	$(PY) -m leaderboard figures
 	$(PY) -m leaderboard build --readme README.md
 
-# Every run behind the stored results, then their scores, figures and page: about 9 CPU-hours, i.e. 4.5 hours
+# Every run behind the stored results, then their scores, figures and page: about 10 CPU-hours, i.e. 5 hours
 # with the default two workers (README, "The leaderboard"). Add RAY=auto to run the sweeps on a Ray cluster.
 WORKERS ?= 2
 SWEEP = $(PY) -m leaderboard sweep --workers $(WORKERS) $(if $(RAY),--ray $(RAY))
 paper: $(STAMP)
-	$(SWEEP) --presets c3 --learners moiim nsga2 spea2 moaim mrl random-search --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c3 --learners moiim moiim-tuned nsga2 spea2 moaim mrl random-search --seeds 0 1 2 3 4 --frames 1.5e6
 	$(SWEEP) --presets c3 --learners moaim --seeds 0 1 --frames 7e6 --root runs/long
-	$(SWEEP) --presets c4 --learners moiim moiim-uniform moiim-uniform-pf moiim-chebyshev --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c4 --learners moiim moiim-uniform moiim-uniform-pf moiim-chebyshev moiim-tuned --seeds 0 1 2 3 4 --frames 1.5e6
 	$(PY) -m leaderboard score runs/sweep
 	$(PY) -m leaderboard score runs/long --label 7M
 	$(MAKE) figures

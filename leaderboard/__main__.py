@@ -53,7 +53,8 @@ def _submit(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from leaderboard.score import BUDGETS, KEY, score_runs, write_results
-    from leaderboard.sweep import MOIIM_LEARNERS
+    from leaderboard.sweep import moiim_learner
+    from moiim.config import TrainConfig
     from leaderboard.validate import MOIIM, SubmissionError, validate_run
 
     budget = None if args.label else max(BUDGETS.values())  # a longer run enters only under a label of its own
@@ -62,10 +63,14 @@ def _submit(args: argparse.Namespace) -> int:
     except SubmissionError as error:
         print(f"submission refused: {error}", file=sys.stderr)
         return 2
-    by_sampling = {sampling: name for name, sampling in MOIIM_LEARNERS.items()}
     runs = []
     for run in validated:
-        name = args.learner or (by_sampling[run.config["sampling"]] if run.learner == MOIIM else run.learner)
+        name = args.learner or (moiim_learner(TrainConfig.from_dict(run.config)) if run.learner == MOIIM
+                                else run.learner)
+        if name is None:
+            print(f"submission refused: {run.path}: its config.json is no MOI-IM learner's preset (an ablation's "
+                  "variant?); name it with --learner", file=sys.stderr)
+            return 2
         runs.append((run.path, f"{name}@{args.label}" if args.label else name))
     stored = args.results / "runs.csv"
     if stored.exists():
@@ -125,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     submit = commands.add_parser("submit", help="validate outside run directories and add them to the results")
     submit.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
     submit.add_argument("--learner", help="the name on the leaderboard (default: the run's algorithm, or the "
-                        "moiim learner of its sampling strategy)")
+                        "MOI-IM learner whose preset its config is: moiim, moiim-tuned, ...)")
     submit.add_argument("--label", help="runs past the 1.5 M-frame budget enter as LEARNER@LABEL, e.g. 7M")
     submit.add_argument("--results", **results)
     submit.set_defaults(handler=_submit)

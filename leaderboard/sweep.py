@@ -20,8 +20,9 @@ A run that raises is reported as ``failed`` and the sweep goes on with the other
 naming every failed run.
 
 Learners: ``moiim`` (MOI-IM's ``paper-<preset>``, biased sampling), ``moiim-uniform``, ``moiim-uniform-pf`` and
-``moiim-chebyshev`` (the same with the paper's other sampling strategies, fig. 4), and every ``ALGO`` of
-``python -m baselines train``.
+``moiim-chebyshev`` (the same with the paper's other sampling strategies, fig. 4), ``moiim-tuned`` (MOI-IM's
+``tuned-<preset>``: the paper's method with this package's options, README "MOI-IM on the ladder"), and every
+``ALGO`` of ``python -m baselines train``.
 """
 
 from __future__ import annotations
@@ -45,9 +46,11 @@ from moiim.storage import write_json_atomic
 
 _log = logging.getLogger("leaderboard")
 
-MOIIM_LEARNERS = {"moiim": "biased", "moiim-uniform": "uniform", "moiim-uniform-pf": "uniform_pf",
-                  "moiim-chebyshev": "chebyshev"}
-"""MOI-IM with each sampling strategy (paper 3.2.2): the learner name and its ``TrainConfig.sampling``."""
+MOIIM_LEARNERS = {"moiim": ("paper", "biased"), "moiim-uniform": ("paper", "uniform"),
+                  "moiim-uniform-pf": ("paper", "uniform_pf"), "moiim-chebyshev": ("paper", "chebyshev"),
+                  "moiim-tuned": ("tuned", "biased")}
+"""MOI-IM's learners: the name, and the family of ``moiim.config.PRESETS`` (``paper-<preset>``, ``tuned-<preset>``)
+and the ``TrainConfig.sampling`` (paper 3.2.2) of its runs."""
 LEARNERS: tuple[str, ...] = (*MOIIM_LEARNERS, *ALGORITHMS)
 DONE = "sweep.json"
 """Written into a run directory once its learner has returned: ``{"frames_asked": F, "frames": played}``."""
@@ -91,10 +94,21 @@ class RunSpec:
         if self.learner in MOIIM_LEARNERS:
             from moiim.config import make_train_config
 
-            return make_train_config(f"paper-{self.preset}", sampling=MOIIM_LEARNERS[self.learner], **control)
+            family, sampling = MOIIM_LEARNERS[self.learner]
+            return make_train_config(f"{family}-{self.preset}", sampling=sampling, **control)
         from baselines.learners import make_config
 
         return make_config(self.learner, self.preset, **control)
+
+
+def moiim_learner(config) -> str | None:
+    """The MOI-IM learner whose runs on ``config``'s preset have ``config``'s learner fields
+    (``TrainConfig.learner_fields``: whatever the seed and budget), or ``None`` (an ablation's variant)."""
+    mine = config.learner_fields()
+    for name in MOIIM_LEARNERS:
+        if RunSpec(name, config.env_preset, 0, 1).config().learner_fields() == mine:
+            return name
+    return None
 
 
 def grid(learners: Iterable[str], presets: Iterable[str], seeds: Iterable[int], frames: int,

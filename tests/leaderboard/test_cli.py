@@ -8,6 +8,8 @@ import pytest
 
 from baselines.learners import make_config, train_learner
 from leaderboard.__main__ import main
+from moiim.config import make_train_config
+from moiim.train import train
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +45,17 @@ def test_a_submission_does_not_replace_the_leaderboards_own_runs(run_dir, tmp_pa
     assert main(["submit", str(run_dir), "--results", str(results)]) == 2  # named random-search by default
     assert "already hold the leaderboard's own runs" in capsys.readouterr().err
     assert main(["submit", str(run_dir), "--learner", "mine", "--results", str(results)]) == 0
+
+
+def test_a_moiim_run_is_named_by_its_preset_and_a_variant_must_be_named(tmp_path, capsys):
+    tuned, variant = tmp_path / "tuned", tmp_path / "variant"
+    train(make_train_config("tuned-c1", total_frames=1500), tuned, progress=False)
+    train(make_train_config("tuned-c1", total_frames=1500, immigrants=2), variant, progress=False)
+    results = tmp_path / "results"
+    assert main(["submit", str(variant), "--results", str(results)]) == 2
+    assert "is no MOI-IM learner's preset" in capsys.readouterr().err
+    assert main(["submit", str(tuned), "--results", str(results)]) == 0
+    assert "moiim-tuned" in set(pd.read_csv(results / "runs.csv")["learner"])
 
 
 def test_score_figures_and_build_from_a_sweep_root(run_dir, tmp_path):

@@ -19,7 +19,8 @@ import pytest
 
 from leaderboard.score import score_runs, sweep_runs
 from leaderboard.states import load_states
-from leaderboard.sweep import DONE, RunSpec, grid, is_done, sweep
+from leaderboard.sweep import DONE, RunSpec, grid, is_done, moiim_learner, sweep
+from moiim.config import PRESETS, make_train_config
 
 PRESET = "c1"  # the small rung: runs of a few generations take seconds
 GRID = dict(learners=["random-search", "nsga2"], presets=[PRESET], seeds=[0, 1], frames=3000)
@@ -177,3 +178,13 @@ def test_run_specs_name_the_bad_field():
     with pytest.raises(ValueError, match="workers=0 is invalid"):
         sweep([], "unused", workers=0)
     assert np.array_equal([s.seed for s in grid(["nsga2"], ["c3"], [3, 1], 10)], [3, 1])
+
+
+def test_moiim_learners_run_their_presets_and_a_run_is_named_by_its_preset():
+    tuned = RunSpec("moiim-tuned", "c3", 2, 10_000).config()
+    assert tuned == PRESETS["tuned-c3"].replace(seed=2, total_frames=10_000)
+    assert RunSpec("moiim-uniform", "c4", 0, 10).config() == \
+        PRESETS["paper-c4"].replace(sampling="uniform", total_frames=10)
+    assert moiim_learner(tuned.replace(seed=7, total_frames=5)) == "moiim-tuned"  # whatever its seed and budget
+    assert moiim_learner(make_train_config("paper-c1", sampling="chebyshev")) == "moiim-chebyshev"
+    assert moiim_learner(make_train_config("tuned-c3", immigrants=10)) is None  # an ablation's variant
