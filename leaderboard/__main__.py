@@ -54,8 +54,8 @@ def _submit(args: argparse.Namespace) -> int:
 
     from leaderboard.score import BUDGETS, KEY, score_runs, write_results
     from leaderboard.sweep import moiim_learner
-    from moiim.config import TrainConfig
     from leaderboard.validate import MOIIM, SubmissionError, validate_run
+    from moiim.config import TrainConfig
 
     budget = None if args.label else max(BUDGETS.values())  # a longer run enters only under a label of its own
     try:
