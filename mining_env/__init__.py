@@ -2,7 +2,8 @@
 
 * :class:`CooperativeMiningEnv` / :func:`parallel_env` -- the PettingZoo ``ParallelEnv`` (pymunk reference),
   also ``pettingzoo.make("parallel", "mining_env/CooperativeMiningC3-v0")`` where PettingZoo has a registry.
-* ``gym.make("mining_env/CooperativeMiningC3-v0")`` (and ``C4``) -- the Gymnasium centralised team view
+* ``gym.make("mining_env/CooperativeMiningC3-v0")`` (``C1`` to ``C4``, and ``C3WholeMap`` ... for the whole-map
+  sensing family) -- the Gymnasium centralised team view
   (:class:`CooperativeMiningTeamEnv`), registered on import, also reachable as
   ``"mining_env:mining_env/CooperativeMiningC3-v0"`` with no import; :class:`LinearReward` scalarises it.
 * :mod:`mining_env.config` -- configs, presets, layouts and the team objectives.
@@ -11,7 +12,7 @@
 import gymnasium as gym
 import pettingzoo
 
-from mining_env.config import PRESETS, Layout, MiningConfig, make_config, sample_layout
+from mining_env.config import PRESETS, WHOLE_MAP_SUFFIX, Layout, MiningConfig, make_config, sample_layout
 from mining_env.cooperative_mining import CooperativeMiningEnv, parallel_env
 from mining_env.team_env import CooperativeMiningTeamEnv, LinearReward
 
@@ -19,8 +20,17 @@ ENV_VERSION = "v0"
 """The environment's version: the suffix of every registered id, and the ``"env_version"`` of every run's
 ``config.json``. Bumped whenever a change to the rules changes what a team scores, so that runs played under other
 rules are told apart (``leaderboard.validate`` refuses them)."""
-ENV_IDS = {preset: f"mining_env/CooperativeMining{preset.upper()}-{ENV_VERSION}" for preset in PRESETS}
-"""Registered id per preset, the same in Gymnasium's and PettingZoo's registries."""
+
+
+def _env_id(preset: str) -> str:
+    rung, whole_map = preset.removesuffix(WHOLE_MAP_SUFFIX), preset.endswith(WHOLE_MAP_SUFFIX)
+    return f"mining_env/CooperativeMining{rung.upper()}{'WholeMap' if whole_map else ''}-{ENV_VERSION}"
+
+
+ENV_IDS = {preset: _env_id(preset) for preset in PRESETS}
+"""Registered id per preset, the same in Gymnasium's and PettingZoo's registries: ``CooperativeMiningC3-v0`` and,
+for the whole-map sensing family, ``CooperativeMiningC3WholeMap-v0`` (a variant's own id, as Gymnasium names
+``LunarLanderContinuous``)."""
 DEFAULT_ENV_ID = f"mining_env/CooperativeMining-{ENV_VERSION}"
 """SPEC's name for the default preset, ``c3``: registered as well, as an alias of ``ENV_IDS["c3"]``."""
 TEAM_ENTRY_POINT = "mining_env.team_env:CooperativeMiningTeamEnv"

@@ -5,8 +5,8 @@ torch engine, so that both read the same validated numbers:
 
 * :class:`MiningConfig` -- the rules and the random draws (SPEC section 1), one documented field each.
   Fields marked [A] are this package's choices where the paper is silent; their defaults follow SPEC.md.
-* :data:`PRESETS` -- ``"c3"`` (paper fig. 3) and ``"c4"`` (paper fig. 4), and the ladder's easier rungs ``"c1"``
-  and ``"c2"``.
+* :data:`PRESETS` -- ``"c3"`` (paper fig. 3) and ``"c4"`` (paper fig. 4), the ladder's easier rungs ``"c1"``
+  and ``"c2"``, and the same four rungs with whole-map sensing, ``"c1-wholemap"`` to ``"c4-wholemap"``.
 * :class:`Layout` -- an explicit world: ore positions, types, values and radii; agent classes, starts and
   observation radii. Tests and users build exact scenarios with it; :func:`sample_layout` draws one.
 * the team objectives and their normalisers (SPEC 1.6), in numpy, for anything that is not batched.
@@ -239,16 +239,42 @@ class MiningConfig:
         return cls(**values)
 
 
-PRESETS: dict[str, MiningConfig] = {
+RUNGS: tuple[str, ...] = ("c1", "c2", "c3", "c4")
+"""The ladder (SPEC 1.7a): ``c3`` and ``c4`` are the paper's settings, ``c1`` and ``c2`` easier rungs below them."""
+WHOLE_MAP_SUFFIX = "-wholemap"
+"""The whole-map sensing family's presets are the rungs' names with this suffix: ``c3-wholemap``."""
+WHOLE_MAP_OBS_RADIUS = 150.0
+"""The whole-map family's observation radius: more than the diagonal of the default map (``100 sqrt 2``, about
+141.4), so that every agent senses every unrefined ore and every other agent. [A]"""
+
+_RUNG_CONFIGS: dict[str, MiningConfig] = {
     "c1": MiningConfig(coupling=1, composition=(2, 2, 2), n_iron=4, n_calcite=4),
     "c2": MiningConfig(coupling=2, composition=(4, 3, 3), n_iron=6, n_calcite=6),
     "c3": MiningConfig(coupling=3, composition=(6, 5, 5)),
     "c4": MiningConfig(coupling=4, composition=(6, 6, 6)),
 }
-"""The paper's two settings (SPEC 1.2), ``c3`` (fig. 3, 16 agents) and ``c4`` (fig. 4, 18 agents), and below them
-the ladder's easier rungs (SPEC 1.7a; ``python -m baselines.ladder``): ``c1`` (coupling 1, 6 agents, 4 + 4 ores) and
-``c2`` (coupling 2, 10 agents, 6 + 6 ores), teams and ores scaled down with the coupling, every other rule the
-paper presets' own."""
+PRESETS: dict[str, MiningConfig] = {
+    **_RUNG_CONFIGS,
+    **{rung + WHOLE_MAP_SUFFIX: config.replace(obs_radius_range=(WHOLE_MAP_OBS_RADIUS, WHOLE_MAP_OBS_RADIUS))
+       for rung, config in _RUNG_CONFIGS.items()},
+}
+"""Two task families over the same ladder of rungs.
+
+The SPEC-radius family: the paper's two settings (SPEC 1.2), ``c3`` (fig. 3, 16 agents) and ``c4`` (fig. 4, 18
+agents), and below them the ladder's easier rungs (SPEC 1.7a; ``python -m baselines.ladder``): ``c1`` (coupling 1,
+6 agents, 4 + 4 ores) and ``c2`` (coupling 2, 10 agents, 6 + 6 ores), teams and ores scaled down with the coupling,
+every other rule the paper presets' own. Every agent senses within a radius drawn from ``U(10, 14)``.
+
+The whole-map sensing family (SPEC 1.7b): ``c1-wholemap`` to ``c4-wholemap``, each its rung with an observation
+radius of :data:`WHOLE_MAP_OBS_RADIUS`, so that every agent senses the whole map; every other rule is the rung's.
+A layout seed draws the same ores and starts in both families (the radii are the last draw of a layout)."""
+
+
+def rung_of(preset: str) -> str:
+    """The ladder rung of a preset of either family: ``rung_of("c3-wholemap") == "c3"``."""
+    if preset not in PRESETS:
+        raise ValueError(f"preset={preset!r} is unknown; allowed: {sorted(PRESETS)}")
+    return preset.removesuffix(WHOLE_MAP_SUFFIX)
 
 
 def make_config(preset: str = "c3", **overrides: Any) -> MiningConfig:

@@ -114,9 +114,27 @@ Every stage needs `coupling` agents of one class, so a team (the composition, or
 with a class of fewer agents can never refine an ore: it raises `ValueError` at construction, naming the
 class, its count and the coupling, unless `allow_unreachable=True`.
 
-Presets (`mining_env.config.PRESETS`, each registered as `mining_env/CooperativeMining<PRESET>-v0`): `c3` and `c4`
-(the paper's), and the ladder's easier rungs `c1` (coupling 1, agents (2, 2, 2), 4 + 4 ores) and `c2` (coupling 2,
-(4, 3, 3), 6 + 6 ores), which change only the coupling, the team and the ore counts.
+Presets (`mining_env.config.PRESETS`), in two task families over one ladder of rungs:
+
+| rung | coupling | agents (rover, excavator, refiner) | ores (iron + calcite) | ids: radius `U(10, 14)` / whole map  |
+|------|----------|------------------------------------|-----------------------|---------------------------------------|
+| c1   | 1        | (2, 2, 2)                          | 4 + 4                 | `...C1-v0` / `...C1WholeMap-v0`       |
+| c2   | 2        | (4, 3, 3)                          | 6 + 6                 | `...C2-v0` / `...C2WholeMap-v0`       |
+| c3   | 3        | (6, 5, 5)                          | 8 + 8                 | `...C3-v0` / `...C3WholeMap-v0`       |
+| c4   | 4        | (6, 6, 6)                          | 8 + 8                 | `...C4-v0` / `...C4WholeMap-v0`       |
+
+Every id is `mining_env/CooperativeMining<RUNG>[WholeMap]-v0`; the presets are named `c3` and `c3-wholemap`.
+`c3` and `c4` are the paper's settings; `c1` and `c2` are easier rungs that change only the coupling, the team
+and the ore counts. `mining_env/CooperativeMining-v0` is an alias of `c3`.
+
+*Whole-map sensing.* In the `-wholemap` family every agent senses the whole map: its observation radius is 150,
+more than the map's diagonal (141.4), and every other rule is its rung's. A layout seed draws the same ores and
+starts in both families. Why a second family: the paper reads its quadrant sensors from MERL (Khadka et al.,
+its reference [19]), whose rover domain senses the whole world (`obs_radius = dim_x * 10`), and a radius of 10
+to 14 caps what a memoryless team can do: the scripted reactive team (`baselines.reactive`, layouts 0 to 4)
+refines 22.5 % of `c1` and 7.5 % of `c3` at the 10-14 radius, 87.5 % and 46.2 % with whole-map sensing. There,
+what a learner finds, not what its sensors allow, sets its score. The 10-14 ids keep their meaning and their
+stored results; the two families are scored apart.
 
 `layout`: an explicit `mining_env.config.Layout` (ore positions, types, values, radii; agent classes,
 starts, observation radii). It is the truth: the env's config becomes `layout.config_for(config)`
@@ -131,7 +149,8 @@ t), the reference for parity tests.
 
 ### Version history
 
-* v0: initial release.
+* v0: initial release; the whole-map sensing ids (`...WholeMap-v0`) are a family of their own beside it, not a
+  new version of the 10-14 ids.
 """
 
 from __future__ import annotations

@@ -265,13 +265,14 @@ speed"."""
 
 def _presets() -> dict[str, TrainConfig]:
     from mining_env.config import PRESETS as ENV_PRESETS
+    from mining_env.config import rung_of
 
     presets = {}
-    for env in ENV_PRESETS:  # every rung of the ladder, c1 to c4
+    for env in ENV_PRESETS:  # every rung of the ladder, c1 to c4, in both sensing families
         presets[f"paper-{env}"] = TrainConfig(env_preset=env, total_frames=1_500_000)
         presets[f"shared-{env}"] = TrainConfig(env_preset=env, total_frames=1_500_000, **_SHARED)
     for env in ENV_PRESETS:
-        base = _TUNED_BASE.get(env, "shared")
+        base = _TUNED_BASE.get(rung_of(env), "shared")
         presets[f"tuned-{env}"] = presets[f"{base}-{env}"].replace(**_LEARNING,
                                                                  **(_TUNED_SHARED if base == "shared" else {}))
     presets["demo"] = TrainConfig(env_preset="c3", total_frames=250_000, checkpoint_every=10)
@@ -279,7 +280,8 @@ def _presets() -> dict[str, TrainConfig]:
 
 
 PRESETS: dict[str, TrainConfig] = _presets()
-"""Three presets per environment preset (``c1``, ``c2``, ``c3``, ``c4``: the ladder of ``mining_env.config``):
+"""Three presets per environment preset (``c1`` to ``c4``, the ladder of ``mining_env.config``, and ``c1-wholemap``
+to ``c4-wholemap``, the same rungs with whole-map sensing: ``tuned-c3-wholemap``):
 
 ``paper-*``: the paper's section 4.2 values where it gives them, and SPEC's choices elsewhere.
 ``shared-*``: the same, with three [A] choices that let a team meet the coupling: one policy per class per team

@@ -38,3 +38,30 @@ def test_fitness_bounds_and_normalisation_known_answers():
     np.testing.assert_allclose(normalise_fitness(phi, fitness_bounds(layout, config)),
                                [0.4, math.exp(-1 / 8) / (2 * math.exp(-2 / 8))])
     assert normalise_fitness(np.array([1.0, 1.0]), np.array([0.0, 2.0])).tolist() == [0.0, 0.5]
+
+
+def test_the_whole_map_family_is_its_rung_with_every_agent_sensing_every_object():
+    from mining_env import ENV_IDS, parallel_env
+    from mining_env.config import PRESETS, RUNGS, WHOLE_MAP_OBS_RADIUS, rung_of
+
+    for rung in RUNGS:
+        spec_radius, whole_map = PRESETS[rung], PRESETS[f"{rung}-wholemap"]
+        assert whole_map == spec_radius.replace(obs_radius_range=(WHOLE_MAP_OBS_RADIUS, WHOLE_MAP_OBS_RADIUS))
+        assert WHOLE_MAP_OBS_RADIUS > math.hypot(whole_map.map_size, whole_map.map_size)
+        assert rung_of(f"{rung}-wholemap") == rung_of(rung) == rung
+        assert ENV_IDS[f"{rung}-wholemap"] == f"mining_env/CooperativeMining{rung.upper()}WholeMap-v0"
+        # the same seed draws the same world in both families: only the observation radii differ
+        a, b = (layout_for_seed(make_config(p, layout_seed=4)) for p in (rung, f"{rung}-wholemap"))
+        for name in ("ore_positions", "ore_types", "ore_values", "ore_radii", "agent_classes", "agent_starts"):
+            assert np.array_equal(getattr(a, name), getattr(b, name))
+        assert np.all(b.obs_radii == WHOLE_MAP_OBS_RADIUS) and np.all(a.obs_radii <= 14)
+    # a rover in one corner senses the iron ore in the opposite one (distance 141) only with whole-map sensing
+    layout = Layout(ore_positions=[(100, 100)], ore_types=[0], ore_values=[5.0], ore_radii=[8.0],
+                    agent_classes=[0, 1, 2], agent_starts=[(0, 0)] * 3, obs_radii=[12.0] * 3)
+    whole = Layout(**{**layout.to_dict(), "obs_radii": [WHOLE_MAP_OBS_RADIUS] * 3})
+    for world, expected in ((layout, 0.0), (whole, 5.0 / math.hypot(100, 100))):
+        env = parallel_env("c1", layout=world, allow_unreachable=True)
+        observations, _ = env.reset(seed=0)
+        np.testing.assert_allclose(observations["rover_0"][12], expected, rtol=1e-6)
+    with pytest.raises(ValueError, match="preset='c5-wholemap' is unknown"):
+        rung_of("c5-wholemap")

@@ -15,6 +15,7 @@ def test_presets_hold_the_papers_values():
 
 def test_every_rung_has_a_paper_a_shared_and_a_tuned_preset_that_differ_in_their_choices_only():
     from mining_env.config import PRESETS as ENV_PRESETS
+    from mining_env.config import rung_of
     from moiim.ddpg import DDPGConfig
 
     assert set(PRESETS) == {f"{kind}-{env}" for kind in ("paper", "shared", "tuned") for env in ENV_PRESETS} | {"demo"}
@@ -23,7 +24,7 @@ def test_every_rung_has_a_paper_a_shared_and_a_tuned_preset_that_differ_in_their
         assert paper == TrainConfig(env_preset=c, total_frames=1_500_000)
         assert shared == paper.replace(shared_class_policy=True, crossover="team", init_scale=10.0)
         assert (paper.shared_class_policy, paper.crossover, paper.init_scale) == (False, "policy", 1.0)
-        base = paper if c == "c1" else shared.replace(init_scale=3.0)
+        base = paper if rung_of(c) == "c1" else shared.replace(init_scale=3.0)
         assert tuned == base.replace(immigrants=5, progress_bonus=0.01, ddpg=DDPGConfig(action_l2=1.0))
 
 
