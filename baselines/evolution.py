@@ -53,14 +53,22 @@ from pymoo.operators.mutation.pm import PM
 from pymoo.operators.selection.tournament import TournamentSelection
 from pymoo.problems.static import StaticProblem
 
-from baselines.run import RunConfig, check_number, draw_composition, front_indices, front_outputs, mu_columns, \
-    team_metrics
 from mining_env.config import N_CLASSES, layout_for_seed
 from moiim.evaluation import Evaluation, TeamEvaluator
 from moiim.policy import layer_sizes, n_parameters, random_vectors
+from moiim.run.config import RunConfig, check_number
+from moiim.run.directory import front_outputs, mu_columns
+from moiim.run.fronts import front_indices, team_metrics
 from moiim.validation import check, is_int
 
 _log = logging.getLogger("baselines")
+
+
+def draw_composition(mu, team_size: int, rng: np.random.Generator) -> np.ndarray:
+    """``(team_size,)`` slot classes drawn from ``Categorical(mu)``, sorted (rovers, excavators, refiners: the
+    engines' agent order)."""
+    mu = np.asarray(mu, dtype=np.float64)
+    return np.sort(rng.choice(N_CLASSES, size=team_size, p=mu / mu.sum()))
 
 
 @dataclass(frozen=True)
@@ -115,11 +123,6 @@ class SPEA2Config(EvolutionConfig):
     """SPEA2 over whole teams: pymoo's ``SPEA2`` with its default operators and a fresh ``SPEA2Survival``
     (normalised, pymoo's default) per run (SPEC 4.1)."""
 
-
-NSGA2_PRESETS = {"c3": NSGA2Config(env_preset="c3"), "c4": NSGA2Config(env_preset="c4")}
-"""``c3`` and ``c4``: the paper's settings, 1.5 M frames, the preset's composition."""
-SPEA2_PRESETS = {"c3": SPEA2Config(env_preset="c3"), "c4": SPEA2Config(env_preset="c4")}
-"""``c3`` and ``c4``: the paper's settings, 1.5 M frames, the preset's composition."""
 
 _INDIVIDUAL_VALUES = ("phi", "phi_normalised", "refined_fraction")
 """What each team of the population carries besides its genome: its episode's outcome."""

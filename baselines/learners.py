@@ -1,7 +1,15 @@
-"""The learners of ``python -m baselines train ALGO``: each one's learner class, config class and presets.
+"""The learner registry: every learner of the package, MOI-IM's presets included, by the name the leaderboard
+shows.
 
-A learner slots in with one :class:`LearnerSpec` in :data:`LEARNERS`: a class that implements
-``baselines.run.Learner`` and a config that extends ``baselines.run.RunConfig``, with presets ``c3`` and ``c4``.
+A learner is one :class:`LearnerSpec` in :data:`LEARNERS`: a learner class (``moiim.run.loop.Learner``; its
+``ALGORITHM`` is what ``config.json`` records), its config class (a ``moiim.run.config.RunConfig``), its config for
+every environment preset, and a line for ``--help``. ``python -m baselines train``, ``python -m leaderboard
+sweep``, ``score``, ``validate`` and ``submit`` read it; a new learner slots in with one entry. Several entries
+may share an algorithm: MOI-IM's ``moiim`` (``paper-<preset>``), its sampling strategies and ``moiim-tuned``
+(``tuned-<preset>``) are one learner class under five configs.
+
+It lives here, above ``moiim`` and every baseline, because it names them all; the run layer they share
+(``moiim.run``) lies below them and names none.
 """
 
 from __future__ import annotations
@@ -12,79 +20,107 @@ from typing import Any, Callable
 
 import pandas as pd
 
-from baselines.evolution import NSGA2_PRESETS, SPEA2_PRESETS, NSGA2Config, NSGA2Learner, SPEA2Config, SPEA2Learner
-from baselines.moaim import MOAIM_PRESETS, MOAIMConfig, MOAIMLearner, write_lineage
-from baselines.mrl import MRL_PRESETS, MRLConfig, MRLLearner
-from baselines.run import RunConfig, train
-from baselines.search import RANDOM_SEARCH_PRESETS, RandomSearchLearner, RandomSearchRunConfig
+from baselines.evolution import NSGA2Config, NSGA2Learner, SPEA2Config, SPEA2Learner
+from baselines.moaim import MOAIMConfig, MOAIMLearner
+from baselines.mrl import MRLConfig, MRLLearner
+from baselines.search import RandomSearchLearner, RandomSearchRunConfig
+from mining_env.config import PRESETS as ENV_PRESETS
+from moiim.config import PRESETS as MOIIM_PRESETS
+from moiim.config import TrainConfig
+from moiim.run.config import RunConfig
+from moiim.run.loop import train
+from moiim.train import MOIIM
 
 
 @dataclass(frozen=True)
 class LearnerSpec:
     learner: type
-    """Implements ``baselines.run.Learner``."""
+    """Implements ``moiim.run.loop.Learner``."""
     config: type
-    """Its config, a ``baselines.run.RunConfig``."""
-    presets: dict[str, RunConfig]
-    """Named configs; at least ``c3`` and ``c4``."""
+    """Its config, a ``moiim.run.config.RunConfig``."""
+    env_config: Callable[[str], RunConfig]
+    """The learner's config on an environment preset (``mining_env.config.PRESETS``), before seed and budget."""
     summary: str
     """One line for ``--help``."""
     has_mu: bool = False
-    """Whether the learner plays a composition drawn from ``mu`` (``--mu``, ``--mu-from``)."""
+    """Whether the learner plays a composition drawn once per run from ``mu`` (``--mu``, ``--mu-from``)."""
     whole_generations: bool = True
     """Whether a run ends at the end of the generation that reaches ``--frames`` (else exactly at it)."""
-    finish: Callable[[Path], None] | None = None
-    """Writes the learner's own files into the run directory once ``baselines.run.train`` has returned (from the
-    final checkpoint), e.g. MO-AIM's ``lineage.csv``."""
+
+    @property
+    def algorithm(self) -> str:
+        return self.learner.ALGORITHM
+
+    def preset(self, env_preset: str, **changes: Any) -> RunConfig:
+        """The learner's config on ``env_preset``, with some fields changed (``seed``, ``total_frames``, ...)."""
+        if env_preset not in ENV_PRESETS:
+            raise ValueError(f"preset={env_preset!r} is unknown; allowed: {sorted(ENV_PRESETS)}")
+        config = self.env_config(env_preset)
+        return config.replace(**changes) if changes else config
+
+    def train(self, config: RunConfig, out: str | Path, resume: bool = False, progress: bool = True
+              ) -> pd.DataFrame:
+        """``moiim.run.loop.train`` of this learner into ``out``."""
+        return train(self.learner, config, out, resume=resume, progress=progress)
 
 
+def _moiim(family: str, sampling: str) -> Callable[[str], TrainConfig]:
+    return lambda env_preset: MOIIM_PRESETS[f"{family}-{env_preset}"].replace(sampling=sampling)
+
+
+def _defaults(config: type) -> Callable[[str], RunConfig]:
+    return lambda env_preset: config(env_preset=env_preset)
+
+
+_MOIIM_SAMPLING = "sampling its NS-ES parents {} (paper 3.2.2)"
 LEARNERS: dict[str, LearnerSpec] = {
-    "nsga2": LearnerSpec(NSGA2Learner, NSGA2Config, NSGA2_PRESETS,
-                         "NSGA-II over whole teams, pymoo ask and tell (SPEC 4.1)", has_mu=True),
-    "spea2": LearnerSpec(SPEA2Learner, SPEA2Config, SPEA2_PRESETS,
-                         "SPEA2 over whole teams, pymoo ask and tell (SPEC 4.1)", has_mu=True),
-    "moaim": LearnerSpec(MOAIMLearner, MOAIMConfig, MOAIM_PRESETS,
+    "moiim": LearnerSpec(MOIIM, TrainConfig, _moiim("paper", "biased"),
+                         "MOI-IM (moiim.config's paper-<preset>), " + _MOIIM_SAMPLING.format("biased by utility")),
+    "moiim-uniform": LearnerSpec(MOIIM, TrainConfig, _moiim("paper", "uniform"),
+                                 "MOI-IM, " + _MOIIM_SAMPLING.format("uniformly from the elite archive")),
+    "moiim-uniform-pf": LearnerSpec(MOIIM, TrainConfig, _moiim("paper", "uniform_pf"),
+                                    "MOI-IM, " + _MOIIM_SAMPLING.format("uniformly from Pareto-front teams")),
+    "moiim-chebyshev": LearnerSpec(MOIIM, TrainConfig, _moiim("paper", "chebyshev"),
+                                   "MOI-IM, " + _MOIIM_SAMPLING.format("toward a Chebyshev trade-off")),
+    "moiim-tuned": LearnerSpec(MOIIM, TrainConfig, _moiim("tuned", "biased"),
+                               "MOI-IM with this package's options (moiim.config's tuned-<preset>)"),
+    "nsga2": LearnerSpec(NSGA2Learner, NSGA2Config, _defaults(NSGA2Config),
+                         "NSGA-II over whole teams, pymoo ask and tell (spec 4.1)", has_mu=True),
+    "spea2": LearnerSpec(SPEA2Learner, SPEA2Config, _defaults(SPEA2Config),
+                         "SPEA2 over whole teams, pymoo ask and tell (spec 4.1)", has_mu=True),
+    "moaim": LearnerSpec(MOAIMLearner, MOAIMConfig, _defaults(MOAIMConfig),
                          "MO-AIM: PPO islands on the class utility with a PCA behaviour archive, three NSGA-II "
-                         "mainlands, a softmax per island over them (SPEC 4.2)", finish=write_lineage),
-    "mrl": LearnerSpec(MRLLearner, MRLConfig, MRL_PRESETS,
+                         "mainlands, a softmax per island over them (spec 4.2)"),
+    "mrl": LearnerSpec(MRLLearner, MRLConfig, _defaults(MRLConfig),
                        "MRL: three islands, per-class softmax weights over them, PPO on fitness and utility "
-                       "(SPEC 4.3)"),
-    "random-search": LearnerSpec(RandomSearchLearner, RandomSearchRunConfig, RANDOM_SEARCH_PRESETS,
-                                 "fresh random teams, the best so far: the floor (SPEC 4.4)",
+                       "(spec 4.3)"),
+    "random-search": LearnerSpec(RandomSearchLearner, RandomSearchRunConfig, _defaults(RandomSearchRunConfig),
+                                 "fresh random teams, the best so far: the floor (spec 4.4)",
                                  whole_generations=False),
 }
-ALGORITHMS = ("nsga2", "spea2", "moaim", "mrl", "random-search")
-"""Every ``ALGO`` of SPEC 4.0, in its order."""
+ALGORITHMS: tuple[str, ...] = tuple(dict.fromkeys(spec.algorithm for spec in LEARNERS.values()))
+"""The algorithms ``config.json`` may name, each one learner class and config class."""
 
 
-def learner_spec(algorithm: str) -> LearnerSpec:
-    if algorithm not in LEARNERS:
-        raise ValueError(f"algorithm={algorithm!r} is unknown; expected one of {', '.join(ALGORITHMS)}")
-    return LEARNERS[algorithm]
+def learner_spec(name: str) -> LearnerSpec:
+    if name not in LEARNERS:
+        raise ValueError(f"learner={name!r} is unknown; expected one of {', '.join(LEARNERS)}")
+    return LEARNERS[name]
 
 
-def train_learner(algorithm: str, config: RunConfig, out: str | Path, resume: bool = False,
-                  progress: bool = True) -> pd.DataFrame:
-    """``baselines.run.train`` of ``algorithm``'s learner into ``out``, then the learner's own files
-    (:attr:`LearnerSpec.finish`): what ``python -m baselines train`` and ``python -m leaderboard sweep`` run."""
-    spec = learner_spec(algorithm)
-    metrics = train(spec.learner, config, out, resume=resume, progress=progress)
-    if spec.finish is not None:
-        spec.finish(Path(out))
-    return metrics
+def config_class(algorithm: str) -> type:
+    """The config class of the runs whose ``config.json`` names ``algorithm``."""
+    for spec in LEARNERS.values():
+        if spec.algorithm == algorithm:
+            return spec.config
+    raise ValueError(f"algorithm={algorithm!r} is unknown; expected one of {', '.join(ALGORITHMS)}")
 
 
-def make_config(algorithm: str, preset: str = "c3", **overrides: Any) -> RunConfig:
-    """The config of ``algorithm``'s ``preset`` with some fields changed. A ``mining_env`` preset that the learner
-    has no preset of (e.g. a ladder rung) plays with the learner's defaults on that environment."""
-    from mining_env.config import PRESETS as ENV_PRESETS
-
-    spec = learner_spec(algorithm)
-    if preset in spec.presets:
-        config = spec.presets[preset]
-    elif preset in ENV_PRESETS:
-        config = spec.config(env_preset=preset)
-    else:
-        raise ValueError(f"preset={preset!r} is unknown to {algorithm}; allowed: its presets "
-                         f"{sorted(spec.presets)} or any mining_env preset {sorted(ENV_PRESETS)}")
-    return config.replace(**overrides) if overrides else config
+def learner_of(algorithm: str, config: RunConfig) -> str | None:
+    """The learner whose runs on ``config``'s environment preset are ``config`` but for seed, device and budget
+    (``RunConfig.learner_fields``), or ``None``: a variant none of them is (an ablation's, a ``--mu``'s)."""
+    fields = config.learner_fields()
+    for name, spec in LEARNERS.items():
+        if spec.algorithm == algorithm and spec.preset(config.env_preset).learner_fields() == fields:
+            return name
+    return None

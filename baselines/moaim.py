@@ -31,7 +31,7 @@ One generation (one ``metrics.csv`` row):
 Frames: every engine step of an episode is one frame, everywhere: the mainlands' episodes, every PPO rollout
 step of every episode, and the episodes that describe actors. The reported curve (``best_refined_fraction``,
 ``hypervolume``, ``pareto_front.csv``) is over the teams of all mainlands at their last evaluation: "the best team
-over the three mainlands". ``lineage.csv`` (written after a run, :func:`write_lineage`) has every policy with its
+over the three mainlands". ``lineage.csv`` (written at the end of a run) has every policy with its
 parents; the islands' products are ``mutation+ppo``.
 
 Randomness: a ``numpy.random.Generator`` seeded by ``seed`` for every draw of the mainlands, islands and
@@ -55,36 +55,27 @@ from baselines import allocation
 from baselines.behaviour import describe, fit_pca, island_layout, unstructured_archive
 from baselines.policy_gradient import AgentVecEnv, PolicyGradientConfig, actor_vector, load_actor_vector, \
     make_ppo, reset_exploration, seeded
-from baselines.run import check_number, front_indices, front_outputs, team_metrics
 from mining_env.config import CLASS_NAMES, N_CLASSES, layout_for_seed
 from mining_env.engine import BatchedMiningEngine
 from moiim import composition
 from moiim.evaluation import TeamEvaluator
-from moiim.mainland import CROSSOVERS, next_generation, mutate
+from moiim.mainland import MainlandSettings, mutate, next_generation
 from moiim.policy import n_parameters, random_vectors
 from moiim.registry import PolicyRegistry
-from moiim.storage import load_checkpoint
+from moiim.run.config import check_number
+from moiim.run.directory import front_outputs
+from moiim.run.fronts import front_indices, team_metrics
 from moiim.teams import Teams
 from moiim.validation import check, is_int
 
 @dataclass(frozen=True)
-class MOAIMConfig(PolicyGradientConfig):
-    """A MO-AIM run (SPEC 4.2). Two runs with equal configs write equal files."""
+class MOAIMConfig(MainlandSettings, PolicyGradientConfig):
+    """A MO-AIM run (spec 4.2): the run's and PPO's fields (``baselines.policy_gradient.PolicyGradientConfig``), each
+    mainland's (``moiim.mainland.MainlandSettings``, MOI-IM's: its mutation also perturbs the islands' actors) and
+    the islands' below. Two runs with equal configs write equal files."""
 
     n_mainlands: int = 3
     """NSGA-II mainlands (the paper: "three instances ... for the mainlands in MO-AIM")."""
-    population_size: int = 20
-    """Teams on each mainland. [A: MOI-IM's mainland size]"""
-    n_elites: int = 5
-    """Elite teams each mainland keeps each generation and at migration. [A: MOI-IM's]"""
-    mutation_prob: float = 0.3
-    """Probability that a policy of a new mainland team is mutated (MOI-IM's ``m_p``, paper 4.2.2)."""
-    mutation_fraction: float = 0.15
-    """Fraction of a mutated policy's weights perturbed, on the mainlands and the islands (``m_f``, paper 4.2.2)."""
-    mutation_std_scale: float = 0.1
-    """Std of the Gaussian on a perturbed weight, relative to ``|w|``, on the mainlands and the islands. [A: MERL]"""
-    crossover: str = "policy"
-    """The mainlands' one-point crossover (``moiim.mainland``): ``"policy"`` or ``"team"``. [A]"""
     init_scale: float = 1.0
     """Factor on the initial actors' weights (``moiim.policy.random_vectors``; 1: the actor's own init). [A]"""
     island_population: int = 10
@@ -110,25 +101,13 @@ class MOAIMConfig(PolicyGradientConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         owner = type(self).__name__
-        for name, low in (("n_mainlands", 1), ("population_size", 2), ("n_elites", 1), ("island_population", 1),
-                          ("island_iterations", 0), ("ppo_rollouts", 1), ("migration_period", 1),
-                          ("archive_capacity", 1), ("dataset_capacity", 2)):
+        for name, low in (("n_mainlands", 1), ("island_population", 1), ("island_iterations", 0), ("ppo_rollouts", 1),
+                          ("migration_period", 1), ("archive_capacity", 1), ("dataset_capacity", 2)):
             value = getattr(self, name)
             check(owner, name, value, is_int(value) and value >= low, f"expected an integer >= {low}")
-        check(owner, "n_elites", self.n_elites, self.n_elites < self.population_size,
-              f"expected fewer than population_size={self.population_size}")
-        for name in ("mutation_prob", "mutation_fraction"):
-            value = getattr(self, name)
-            check(owner, name, value, isinstance(value, (int, float)) and not isinstance(value, bool)
-                  and 0.0 <= value <= 1.0, "expected a probability in [0, 1]")
-        check(owner, "crossover", self.crossover, self.crossover in CROSSOVERS, f"expected one of {CROSSOVERS}")
         check_number(owner, "init_scale", self.init_scale, 0.0)
-        for name in ("mutation_std_scale", "archive_threshold", "mu_learning_rate", "mu_entropy"):
+        for name in ("archive_threshold", "mu_learning_rate", "mu_entropy"):
             check_number(owner, name, getattr(self, name), 0.0, strict=False)
-
-
-MOAIM_PRESETS = {"c3": MOAIMConfig(env_preset="c3"), "c4": MOAIMConfig(env_preset="c4")}
-"""``c3`` and ``c4``: SPEC 4.2's settings, 1.5 M frames."""
 
 
 class _Island:
@@ -327,6 +306,11 @@ class MOAIMLearner:
                              self.last["refined_fraction"][on_front], teams.classes[on_front], vectors,
                              teams=on_front)
 
+    def write_files(self, out: Path, final: bool) -> None:
+        """MO-AIM's own file: ``lineage.csv`` at the end of a run."""
+        if final:
+            self.registry.write_lineage(out / "lineage.csv")
+
     # -- checkpoints ------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         def teams(items):
@@ -351,11 +335,3 @@ class MOAIMLearner:
         self.last = {k: v.numpy().copy() for k, v in state["last"].items()}
         for island, island_state in zip(self.islands, state["islands"]):
             island.load_state_dict(island_state)
-
-
-def write_lineage(out: str | Path) -> None:
-    """``lineage.csv`` of the MO-AIM run in ``out``, from its checkpoint (``python -m baselines train moaim`` writes
-    it at the end of every run; ``baselines.run.train`` has no hook for a learner's own files)."""
-    out = Path(out)
-    state = load_checkpoint(out / "checkpoint.pt")
-    PolicyRegistry.from_state_dict(state["learner"]["registry"]).write_lineage(out / "lineage.csv")

@@ -53,13 +53,14 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from baselines import allocation
 from baselines.policy_gradient import AgentVecEnv, PolicyGradientConfig, actor_vector, load_actor_vector, \
     make_ppo, seeded
-from baselines.run import check_number, front_indices, front_outputs
-from leaderboard.metrics import hypervolume
 from mining_env.config import CLASS_NAMES, N_CLASSES, Layout, fitness_bounds, layout_for_seed
 from mining_env.engine import BatchedMiningEngine
 from moiim import composition
 from moiim.evaluation import TeamEvaluator
 from moiim.policy import n_parameters, random_vectors
+from moiim.run.config import check_number
+from moiim.run.directory import front_outputs
+from moiim.run.fronts import front_indices, hypervolume
 from moiim.validation import check, is_int
 
 
@@ -98,10 +99,6 @@ class MRLConfig(PolicyGradientConfig):
               len(weights) == 2 and all(np.isfinite(x) and x >= 0 for x in weights),
               "expected two finite weights >= 0 (phi_0, phi_1)")
         object.__setattr__(self, "objective_weights", weights)
-
-
-MRL_PRESETS = {"c3": MRLConfig(env_preset="c3"), "c4": MRLConfig(env_preset="c4")}
-"""``c3`` and ``c4``: SPEC 4.3's settings, 1.5 M frames."""
 
 
 class MRLLearner:

@@ -45,10 +45,10 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from baselines.run import RunConfig, check_number
 from mining_env.config import ACT_DIM, OBS_DIM
 from mining_env.engine import BatchedMiningEngine
 from moiim.policy import HIDDEN_SIZES, n_parameters
+from moiim.run.config import RunConfig, check_number
 from moiim.validation import check, is_int
 
 # -- the policy ---------------------------------------------------------------------------------------------------

@@ -25,10 +25,10 @@ import numpy as np
 import pandas as pd
 import torch
 
-from leaderboard.metrics import hypervolume, pareto_front
 from mining_env.config import ACT_DIM, N_CLASSES, Layout, MiningConfig, fitness_bounds, normalise_fitness
 from mining_env.engine import BatchedMiningEngine, Policy, rollout
 from moiim.policy import PolicyStack, random_vectors
+from moiim.run.fronts import hypervolume, pareto_front
 from moiim.validation import check, is_int
 
 

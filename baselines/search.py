@@ -27,11 +27,12 @@ import pandas as pd
 import torch
 
 from baselines.random_search import RandomSearchConfig
-from baselines.run import RunConfig, check_number, front_indices, front_outputs
-from leaderboard.metrics import hypervolume
 from mining_env.config import N_CLASSES, layout_for_seed
 from moiim.evaluation import TeamEvaluator
 from moiim.policy import n_parameters, random_vectors
+from moiim.run.config import RunConfig, check_number
+from moiim.run.directory import front_outputs
+from moiim.run.fronts import front_indices, hypervolume
 from moiim.validation import check, is_int
 
 
@@ -63,10 +64,6 @@ class RandomSearchRunConfig(RunConfig):
         return RandomSearchConfig(frames=self.total_frames, seed=self.seed, batch_size=self.batch_size,
                                   shared_class_policy=self.shared_class_policy, init_scale=self.init_scale,
                                   device=self.device)
-
-
-RANDOM_SEARCH_PRESETS = {"c3": RandomSearchRunConfig(env_preset="c3"), "c4": RandomSearchRunConfig(env_preset="c4")}
-"""``c3`` and ``c4``: the paper's settings, 1.5 M frames, one actor per agent at the actor's own init."""
 
 
 class RandomSearchLearner:

@@ -8,7 +8,7 @@ engine call also plays the islands' first ES step), the islands' NS-ES and DDPG 
 policies alone (``mining_env.engine.rollout`` with a ``moiim.policy.PolicyStack`` of random actors, one per agent,
 on the run's layout, ``B`` = the mainland's population, as ``benchmarks/engine.py`` (c)), so that both rates are
 measured under the same load; their ratio says how much of the engine's speed training keeps. Then
-``moiim.train.train`` end to end (files and checkpoints included) for as many frames.
+``moiim.run.loop.train(MOIIM, ...)`` end to end (files and checkpoints included) for as many frames.
 """
 
 from __future__ import annotations
@@ -21,9 +21,10 @@ from collections import defaultdict
 import torch
 
 from mining_env.engine import BatchedMiningEngine, rollout
-from moiim.config import PRESETS, make_train_config
+from moiim.config import PRESETS, preset_config
 from moiim.policy import PolicyStack, random_vectors
-from moiim.train import MOIIM, train
+from moiim.run.loop import train
+from moiim.train import MOIIM
 
 
 def main() -> None:
@@ -33,7 +34,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
 
-    config = make_train_config(args.preset)
+    config = preset_config(args.preset)
     run = MOIIM(config)
     spent: dict[str, float] = defaultdict(float)
 
@@ -71,7 +72,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as out:
         started = time.perf_counter()
-        metrics = train(config.replace(total_frames=run.frames), out, progress=False)
+        metrics = train(MOIIM, config.replace(total_frames=run.frames), out, progress=False)
         end_to_end = time.perf_counter() - started
 
     print(f"MOI-IM {args.preset}, {args.generations} generations, 1 torch thread, "

@@ -4,9 +4,9 @@
 
     python benchmarks/training_baselines.py [--preset c3] [--frames 30000]
 
-Each learner of ``python -m baselines train`` runs ``baselines.run.train`` end to end on its preset for about
-``--frames`` frames (whole generations) in a temporary directory, beside MOI-IM's ``moiim.train.train`` on
-``paper-<preset>``; the table gives frames per second, the share of the wall time spent playing teams' episodes
+Each learner of the registry (``baselines.learners``; by default the baselines, random search and ``moiim``, MOI-IM's
+``paper-<preset>``) runs ``moiim.run.loop.train`` end to end on its config of the preset for about ``--frames``
+frames (whole generations) in a temporary directory; the table gives frames per second, the share of the wall time spent playing teams' episodes
 on the batched engine (``moiim.evaluation.TeamEvaluator.evaluate``: the mainlands, MRL's island teams; not the
 islands' own rollouts) and the share spent in SB3's PPO updates (``PPO.train``: MO-AIM's and MRL's islands);
 then the engine with per-agent policies alone, measured right after each run (:class:`EngineRate`), and the
@@ -22,8 +22,7 @@ import time
 import numpy as np
 import torch
 
-from baselines.learners import LEARNERS, make_config
-from baselines.run import train
+from baselines.learners import LEARNERS
 from mining_env.config import layout_for_seed, make_config as make_env_config
 from moiim.evaluation import TeamEvaluator
 from moiim.policy import random_vectors
@@ -31,9 +30,10 @@ from moiim.policy import random_vectors
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--preset", default="c3", help="a preset every learner has (c3 or c4)")
+    parser.add_argument("--preset", default="c3", help="an environment preset (default: c3)")
     parser.add_argument("--frames", type=int, default=30_000)
-    parser.add_argument("--learners", nargs="*", default=[*LEARNERS, "moiim"])
+    parser.add_argument("--learners", nargs="*", default=["nsga2", "spea2", "moaim", "mrl", "random-search", "moiim"],
+                        choices=list(LEARNERS))
     args = parser.parse_args()
     torch.set_num_threads(1)
 
@@ -64,17 +64,9 @@ def main() -> None:
         playing["seconds"] = updating["seconds"] = 0.0
         with tempfile.TemporaryDirectory() as out:
             started = time.perf_counter()
-            if name == "moiim":
-                from moiim.config import make_train_config
-                from moiim.train import train as train_moiim
-
-                config = make_train_config(f"paper-{args.preset}", total_frames=args.frames)
-                metrics = train_moiim(config, out, progress=False)
-                label = f"moiim (paper-{args.preset})"
-            else:
-                config = make_config(name, args.preset, total_frames=args.frames)
-                metrics = train(LEARNERS[name].learner, config, out, progress=False)
-                label = f"{name} ({args.preset})"
+            spec = LEARNERS[name]
+            metrics = spec.train(spec.preset(args.preset, total_frames=args.frames), out, progress=False)
+            label = f"{name} ({args.preset})"
             wall = time.perf_counter() - started
         frames = int(metrics["frames"].iloc[-1])
         rows.append((label, frames, len(metrics), wall, playing["seconds"], updating["seconds"], engine_rate()))

@@ -15,7 +15,7 @@ import logging
 import sys
 from pathlib import Path
 
-from moiim.__main__ import parse_frames
+from moiim.run.cli import parse_frames
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -52,10 +52,9 @@ def _figures(args: argparse.Namespace) -> int:
 def _submit(args: argparse.Namespace) -> int:
     import pandas as pd
 
+    from baselines.learners import config_class, learner_of
     from leaderboard.score import BUDGETS, KEY, score_runs, write_results
-    from leaderboard.sweep import moiim_learner
-    from leaderboard.validate import MOIIM, SubmissionError, validate_run
-    from moiim.config import TrainConfig
+    from leaderboard.validate import SubmissionError, validate_run
 
     budget = None if args.label else max(BUDGETS.values())  # a longer run enters only under a label of its own
     try:
@@ -65,11 +64,10 @@ def _submit(args: argparse.Namespace) -> int:
         return 2
     runs = []
     for run in validated:
-        name = args.learner or (moiim_learner(TrainConfig.from_dict(run.config)) if run.learner == MOIIM
-                                else run.learner)
+        name = args.learner or learner_of(run.algorithm, config_class(run.algorithm).from_dict(run.config))
         if name is None:
-            print(f"submission refused: {run.path}: its config.json is no MOI-IM learner's preset (an ablation's "
-                  "variant?); name it with --learner", file=sys.stderr)
+            print(f"submission refused: {run.path}: its config.json is no learner's preset (an ablation's variant?); "
+                  "name it with --learner", file=sys.stderr)
             return 2
         runs.append((run.path, f"{name}@{args.label}" if args.label else name))
     stored = args.results / "runs.csv"
@@ -91,7 +89,7 @@ def _submit(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     from leaderboard import build
     from leaderboard.score import RESULTS_DIR
-    from leaderboard.sweep import LEARNERS
+    from baselines.learners import LEARNERS
 
     parser = argparse.ArgumentParser(prog="python -m leaderboard", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -129,8 +127,8 @@ def main(argv: list[str] | None = None) -> int:
 
     submit = commands.add_parser("submit", help="validate outside run directories and add them to the results")
     submit.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
-    submit.add_argument("--learner", help="the name on the leaderboard (default: the run's algorithm, or the "
-                        "MOI-IM learner whose preset its config is: moiim, moiim-tuned, ...)")
+    submit.add_argument("--learner", help="the name on the leaderboard (default: the learner whose preset its config "
+                        "is: nsga2, moiim, moiim-tuned, ...)")
     submit.add_argument("--label", help="runs past the 1.5 M-frame budget enter as LEARNER@LABEL, e.g. 7M")
     submit.add_argument("--results", **results)
     submit.set_defaults(handler=_submit)

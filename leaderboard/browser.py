@@ -18,7 +18,7 @@ import shutil
 from pathlib import Path
 from typing import Iterator
 
-from moiim.storage import write_bytes_atomic
+from moiim.run.storage import write_bytes_atomic
 
 APT_PACKAGES = ("chromium", "chromium-driver")
 """The Debian packages that hold the browser and its driver."""

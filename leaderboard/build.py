@@ -49,7 +49,7 @@ import pandas as pd
 
 from leaderboard.figures import figure_caption
 from leaderboard.score import REFINED_COLUMNS, SUMMARY_COLUMNS
-from moiim.storage import write_bytes_atomic
+from moiim.run.storage import write_bytes_atomic
 
 KINDS = ("learner", "reference")
 BUDGET_COLUMNS = REFINED_COLUMNS[:-1]

@@ -1,48 +1,16 @@
-"""The metrics of the leaderboard (SPEC section 5, paper section 4.2.3).
+"""The metrics of the leaderboard (spec 5, paper section 4.2.3) beside the front and hypervolume every run reports
+(``moiim.run.fronts``).
 
 All objective-space metrics take *normalised* team fitnesses (``mining_env.config.normalise_fitness``), which
-are maximised and lie in ``[0, 1]^2``. Non-dominated filtering and hypervolume come from moocore.
+are maximised and lie in ``[0, 1]^2``.
 """
 
 from __future__ import annotations
 
-import moocore
 import numpy as np
 import pandas as pd
 
-HV_REFERENCE = (-0.1, -0.1)
-"""Reference point of the hypervolume of normalised Phi (SPEC 5) [A]: 10 % beyond the worst value of each
-objective, so that a front on an axis (teams that refine one ore type only) is not scored 0 like an empty set;
-a front at ``(0, 0)`` scores 0.01."""
-
-
-def _points(points: np.ndarray) -> np.ndarray:
-    points = np.asarray(points, dtype=np.float64)
-    if points.ndim != 2 or (len(points) and points.shape[1] != 2):
-        raise ValueError(f"points has shape {points.shape}; expected (n, 2) normalised team fitnesses")
-    if not np.all(np.isfinite(points)):
-        raise ValueError("points must be finite")
-    return points
-
-
-def pareto_front(points: np.ndarray) -> np.ndarray:
-    """The non-dominated points (maximisation), duplicates removed, sorted by the first objective."""
-    points = _points(points)
-    if len(points) == 0:
-        return points.reshape(0, 2)
-    front = np.unique(moocore.filter_dominated(points, maximise=True), axis=0)
-    return front[np.argsort(front[:, 0], kind="stable")]
-
-
-def hypervolume(points: np.ndarray, reference: tuple[float, float] = HV_REFERENCE) -> float:
-    """Area dominated by ``points`` and dominating ``reference`` (maximisation). Points that do not strictly
-    dominate the reference contribute nothing; an empty set has hypervolume 0."""
-    points = _points(points)
-    ref = np.asarray(reference, dtype=np.float64)
-    points = points[np.all(points > ref, axis=1)]
-    if len(points) == 0:
-        return 0.0
-    return float(moocore.hypervolume(points, ref=ref, maximise=True))
+from moiim.run.fronts import check_points, pareto_front
 
 
 def cardinality(points: np.ndarray) -> int:
@@ -53,7 +21,7 @@ def cardinality(points: np.ndarray) -> int:
 def expected_utility(points: np.ndarray, n_weights: int = 101) -> float:
     """Mean, over ``n_weights`` evenly spaced weights ``(w, 1 - w)``, of the best linear utility on the set
     (the expected utility metric of Zintgraf et al. 2015). An empty set scores 0."""
-    points = _points(points)
+    points = check_points(points)
     if n_weights < 2:
         raise ValueError(f"n_weights={n_weights!r} is invalid: expected an integer >= 2")
     if len(points) == 0:

@@ -5,7 +5,7 @@
 * ``best_refined_<B>``: the best team's refined fraction reached within ``B`` frames (0.5, 1.0, 1.5 M: the
   running best of ``metrics.csv`` over its rows with ``frames <= B``; empty if the run stopped before ``B``), and
   ``best_refined_end`` over the whole run;
-* ``hypervolume`` (reference point ``leaderboard.metrics.HV_REFERENCE``), ``expected_utility`` and
+* ``hypervolume`` (reference point ``moiim.run.fronts.HV_REFERENCE``), ``expected_utility`` and
   ``cardinality`` of the final front (``pareto_front.csv``, normalised ``Phi``);
 * ``action_variance_<class>``: expected action variance of the class's distinct policies in the final front's
   teams (``pareto_teams.pt``, loaded weights-only) on the preset's stored benchmark states of the run's layout
@@ -32,15 +32,15 @@ import numpy as np
 import pandas as pd
 import torch
 
-from baselines.run import MU_COLUMNS
-from leaderboard.metrics import (bootstrap_ci, cardinality, expected_action_variance, expected_utility, hypervolume,
-                                 running_best)
+from leaderboard.metrics import bootstrap_ci, cardinality, expected_action_variance, expected_utility, running_best
 from leaderboard.states import STATES_DIR, load_states
 from leaderboard.sweep import DONE, played_frames
 from mining_env import ENV_IDS
 from mining_env.config import CLASS_NAMES, fitness_bounds, layout_for_seed, make_config, normalise_fitness
 from moiim.policy import PolicyStack
-from moiim.storage import load_checkpoint, write_csv_atomic
+from moiim.run.directory import MU_COLUMNS
+from moiim.run.fronts import hypervolume
+from moiim.run.storage import load_checkpoint, write_csv_atomic
 
 BUDGETS = {"0.5M": 500_000, "1.0M": 1_000_000, "1.5M": 1_500_000}
 """The frame budgets at which the best refined fraction is read (SPEC 6)."""

@@ -24,7 +24,7 @@ from mining_env.config import Layout, MiningConfig, layout_for_seed, make_config
 from mining_env.engine import OBS_DIM, BatchedMiningEngine, rollout
 from moiim.evaluation import TeamEvaluator
 from moiim.policy import random_vectors
-from moiim.storage import write_bytes_atomic
+from moiim.run.storage import write_bytes_atomic
 
 STATES_VERSION = 1
 """Bumped whenever the states drawn for a (preset, layout) change."""

@@ -1,7 +1,7 @@
 """Sweeps: a grid of learners x presets x seeds, each run one process with one torch thread (SPEC 6).
 
 Every run of a sweep is a :class:`RunSpec` and lives in ``ROOT/<preset>/<learner>/seed<seed>``: the run
-directory its learner writes (``moiim.train``, ``baselines.run``). A run is trained with ``resume=True``, so a
+directory its learner writes (``moiim.run.loop.train``). A run is trained with ``resume=True``, so a
 run killed midway continues from its last checkpoint and writes the files it would have written had it never
 stopped; once its learner returns, the sweep writes ``sweep.json`` into the directory (the frames asked, the
 frames played). A re-run sweep skips the runs whose ``sweep.json`` asked at least as many frames, resumes the
@@ -19,10 +19,7 @@ Executors:
 A run that raises is reported as ``failed`` and the sweep goes on with the others; it raises once they are done,
 naming every failed run.
 
-Learners: ``moiim`` (MOI-IM's ``paper-<preset>``, biased sampling), ``moiim-uniform``, ``moiim-uniform-pf`` and
-``moiim-chebyshev`` (the same with the paper's other sampling strategies, fig. 4), ``moiim-tuned`` (MOI-IM's
-``tuned-<preset>``: the paper's method with this package's options, README "MOI-IM on the ladder"), and every
-``ALGO`` of ``python -m baselines train``.
+Learners: every learner of the registry (``baselines.learners.LEARNERS``), each run on its config of the preset.
 """
 
 from __future__ import annotations
@@ -40,18 +37,13 @@ from typing import Any, Iterable, Sequence
 
 from tqdm.auto import tqdm
 
-from baselines.learners import ALGORITHMS
+from baselines.learners import LEARNERS, learner_spec
 from mining_env.config import PRESETS as ENV_PRESETS
-from moiim.storage import write_json_atomic
+from moiim.run import directory
+from moiim.run.storage import write_json_atomic
 
 _log = logging.getLogger("leaderboard")
 
-MOIIM_LEARNERS = {"moiim": ("paper", "biased"), "moiim-uniform": ("paper", "uniform"),
-                  "moiim-uniform-pf": ("paper", "uniform_pf"), "moiim-chebyshev": ("paper", "chebyshev"),
-                  "moiim-tuned": ("tuned", "biased")}
-"""MOI-IM's learners: the name, and the family of ``moiim.config.PRESETS`` (``paper-<preset>``, ``tuned-<preset>``)
-and the ``TrainConfig.sampling`` (paper 3.2.2) of its runs."""
-LEARNERS: tuple[str, ...] = (*MOIIM_LEARNERS, *ALGORITHMS)
 DONE = "sweep.json"
 """Written into a run directory once its learner has returned: ``{"frames_asked": F, "frames": played}``."""
 RAY_RETRIES = 3
@@ -91,24 +83,7 @@ class RunSpec:
         control = {"seed": self.seed, "total_frames": self.frames}
         if self.checkpoint_every is not None:
             control["checkpoint_every"] = self.checkpoint_every
-        if self.learner in MOIIM_LEARNERS:
-            from moiim.config import make_train_config
-
-            family, sampling = MOIIM_LEARNERS[self.learner]
-            return make_train_config(f"{family}-{self.preset}", sampling=sampling, **control)
-        from baselines.learners import make_config
-
-        return make_config(self.learner, self.preset, **control)
-
-
-def moiim_learner(config) -> str | None:
-    """The MOI-IM learner whose runs on ``config``'s preset have ``config``'s learner fields
-    (``TrainConfig.learner_fields``: whatever the seed and budget), or ``None`` (an ablation's variant)."""
-    mine = config.learner_fields()
-    for name in MOIIM_LEARNERS:
-        if RunSpec(name, config.env_preset, 0, 1).config().learner_fields() == mine:
-            return name
-    return None
+        return learner_spec(self.learner).preset(self.preset, **control)
 
 
 def grid(learners: Iterable[str], presets: Iterable[str], seeds: Iterable[int], frames: int,
@@ -133,14 +108,7 @@ def run_one(spec: RunSpec, root: str) -> dict[str, Any]:
         return {"run": str(out), "status": "skipped", "frames": played_frames(out), "seconds": 0.0}
     torch.set_num_threads(1)
     started = time.perf_counter()
-    if spec.learner in MOIIM_LEARNERS:
-        from moiim.train import train
-
-        train(spec.config(), out, resume=True, progress=False)
-    else:
-        from baselines.learners import train_learner
-
-        train_learner(spec.learner, spec.config(), out, resume=True, progress=False)
+    learner_spec(spec.learner).train(spec.config(), out, resume=True, progress=False)
     write_json_atomic(out / DONE, {"frames_asked": spec.frames, "frames": played_frames(out)})
     return {"run": str(out), "status": "done", "frames": played_frames(out), "seconds": time.perf_counter() - started}
 
@@ -149,7 +117,7 @@ def played_frames(out: Path) -> int:
     """The frames of the last row of the run's ``metrics.csv``."""
     import pandas as pd
 
-    return int(pd.read_csv(out / "metrics.csv", usecols=["frames"])["frames"].iloc[-1])
+    return int(pd.read_csv(out / directory.METRICS, usecols=["frames"])["frames"].iloc[-1])
 
 
 def sweep(specs: Sequence[RunSpec], root: str | Path, workers: int = 1, ray_address: str | None = None,

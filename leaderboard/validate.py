@@ -1,7 +1,7 @@
-"""Validation of a run directory from outside before it enters the leaderboard (SPEC 6, ``submit``).
+"""Validation of a run directory from outside before it enters the leaderboard (spec 6, ``submit``).
 
-:func:`validate_run` reads a run directory as every learner writes it (SPEC 4.0: ``baselines.run`` for the
-baselines, ``moiim.train`` for MOI-IM) and either returns what the leaderboard needs to know of it
+:func:`validate_run` reads a run directory as every learner writes it (spec 4.0, ``moiim.run.directory``) and
+either returns what the leaderboard needs to know of it
 (:class:`ValidatedRun`) or raises :class:`SubmissionError`, whose message names the run directory, the file, the
 field, column or row, and what is allowed. What it checks, in this order:
 
@@ -11,20 +11,18 @@ field, column or row, and what is allowed. What it checks, in this order:
   ``pandas.read_csv`` from the decoded text, and the one binary file opened, the optional ``pareto_teams.pt``,
   only by ``torch.load(weights_only=True)``, which loads tensors and refuses code (``checkpoint.pt`` is not read);
 * ``config.json``: a JSON object with the current environment version (``mining_env.ENV_VERSION``: runs played
-  under other rules score differently), a known learner (an ``"algorithm"`` of ``baselines.learners.ALGORITHMS``,
-  or none for MOI-IM, whose config has no such key), a known preset played on its own rules (no
+  under other rules score differently), a known algorithm (an ``"algorithm"`` of ``baselines.learners.ALGORITHMS``), a known preset played on its own rules (no
   ``env_overrides``), and a seed that is an integer >= 0; then the
   fields are loaded through that learner's config class, whose validators report a bad value;
-* ``metrics.csv``: the columns every learner writes (``baselines.run.METRIC_COLUMNS``, and ``front_size`` for a
-  baseline, whose ``baselines.run.team_metrics`` writes it; MOI-IM's has none), at least one row, every
+* ``metrics.csv``: the columns every learner writes (``moiim.run.directory.METRIC_COLUMNS``), at least one row, every
   one of those values finite, ``generation`` and ``frames`` strictly increasing integers, ``wall_seconds``
   non-decreasing, fractions, normalised objectives and ``mu`` in ``[0, 1]``, the hypervolume within its largest
   value, and the frames within the budget (below);
-* ``pareto_front.csv``: ``baselines.run.FRONT_COLUMNS``, at least one row, finite values, the normalised
+* ``pareto_front.csv``: ``moiim.run.directory.FRONT_COLUMNS``, at least one row, finite values, the normalised
   objectives and the refined fraction in ``[0, 1]``, each normalised objective the raw one over the bound of the
   run's layout (``mining_env.config.normalise_fitness``, the layout drawn from the run's preset and seed as every
   learner draws it), a team composition that sums to the layout's team size, no row that another dominates
-  (``leaderboard.metrics.pareto_front``) and no point twice;
+  (``moiim.run.fronts.pareto_front``) and no point twice;
 * ``pareto_teams.pt``, where there is one: ``classes (n, S)`` and ``vectors (n, S, D)`` with ``n`` the front's
   rows, ``S`` the team size, ``D`` the actor's parameters, and each row's classes the front's composition.
 
@@ -48,19 +46,14 @@ import numpy as np
 import pandas as pd
 import torch
 
-from baselines.learners import ALGORITHMS, learner_spec
-from baselines.run import FRONT_COLUMNS, METRIC_COLUMNS, MU_COLUMNS
-from leaderboard.metrics import HV_REFERENCE, pareto_front
+from baselines.learners import ALGORITHMS, config_class
 from mining_env import ENV_VERSION
 from mining_env.config import CLASS_NAMES, PRESETS, fitness_bounds, layout_for_seed, normalise_fitness
-from moiim.config import TrainConfig
 from moiim.policy import n_parameters
+from moiim.run.directory import FRONT_COLUMNS, METRIC_COLUMNS, MU_COLUMNS
+from moiim.run.fronts import HV_REFERENCE, pareto_front
 
-MOIIM = "moiim"
-"""The learner of a run whose ``config.json`` has no ``"algorithm"``: MOI-IM's ``TrainConfig.to_dict()``."""
 REQUIRED_FILES = ("config.json", "metrics.csv", "pareto_front.csv")
-BASELINE_METRIC_COLUMNS = (*METRIC_COLUMNS, "front_size")
-"""What a baseline's ``metrics.csv`` has: ``baselines.run.team_metrics`` adds the front's size."""
 FRACTION_COLUMNS = ("best_refined_fraction", "mean_refined_fraction", "best_phi0_normalised",
                     "best_phi1_normalised")
 MAX_HYPERVOLUME = (1 - HV_REFERENCE[0]) * (1 - HV_REFERENCE[1])
@@ -81,8 +74,8 @@ class ValidatedRun:
     """What the leaderboard reads of a run that passed :func:`validate_run`."""
 
     path: Path
-    learner: str
-    """``"moiim"`` or the baseline's ``ALGO`` (``baselines.learners.ALGORITHMS``)."""
+    algorithm: str
+    """``config.json``'s ``"algorithm"`` (``baselines.learners.ALGORITHMS``)."""
     env_preset: str
     seed: int
     frames: int
@@ -99,14 +92,14 @@ def validate_run(run_dir: str | Path, budget: int | None = None) -> ValidatedRun
     its config's ``total_frames``), passed by at most its last generation."""
     path = Path(run_dir)
     _check_directory(path)
-    learner, fields, config = _read_config(path)
-    frames = _check_metrics(path, learner, config.total_frames if budget is None else budget)
+    algorithm, fields, config = _read_config(path)
+    frames = _check_metrics(path, config.total_frames if budget is None else budget)
     env = config.env_config()
     layout = layout_for_seed(env)
     front = _check_front(path, env, layout)
     if (path / "pareto_teams.pt").exists():
         _check_teams(path, front, layout.n_agents)
-    return ValidatedRun(path=path, learner=learner, env_preset=config.env_preset, seed=config.seed, frames=frames,
+    return ValidatedRun(path=path, algorithm=algorithm, env_preset=config.env_preset, seed=config.seed, frames=frames,
                         total_frames=config.total_frames, config=fields)
 
 
@@ -171,7 +164,7 @@ def _read_csv(path: Path, name: str, required: tuple[str, ...]) -> pd.DataFrame:
 
 # -- config.json -------------------------------------------------------------------------------------------------
 def _read_config(path: Path) -> tuple[str, dict[str, Any], Any]:
-    """``(learner, config fields, the learner's config object)``."""
+    """``(algorithm, config fields, the algorithm's config object)``."""
     text = _read_text(path, "config.json", "a JSON object")
     try:
         values = json.loads(text)
@@ -187,10 +180,9 @@ def _read_config(path: Path) -> tuple[str, dict[str, Any], Any]:
     if version != ENV_VERSION:
         _fail(path, f"config.json field 'env_version' is {version!r}; expected {ENV_VERSION!r}, the version of the "
                     "environment this leaderboard scores")
-    learner = fields.pop("algorithm", MOIIM)
-    if "algorithm" in values and learner not in ALGORITHMS:
-        _fail(path, f"config.json field 'algorithm' is {learner!r}; expected one of {', '.join(ALGORITHMS)} (or no "
-                    "'algorithm' for a MOI-IM run)")
+    algorithm = fields.pop("algorithm", None)
+    if algorithm not in ALGORITHMS:
+        _fail(path, f"config.json field 'algorithm' is {algorithm!r}; expected one of {', '.join(ALGORITHMS)}")
     preset = fields.get("env_preset")
     if not (isinstance(preset, str) and preset in PRESETS):
         _fail(path, f"config.json field 'env_preset' is {preset!r}; expected one of {', '.join(sorted(PRESETS))}")
@@ -200,12 +192,12 @@ def _read_config(path: Path) -> tuple[str, dict[str, Any], Any]:
     seed = fields.get("seed")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         _fail(path, f"config.json field 'seed' is {seed!r}; expected an integer >= 0")
-    config_class = TrainConfig if learner == MOIIM else learner_spec(learner).config
+    config_cls = config_class(algorithm)
     try:
-        config = config_class.from_dict(fields)
+        config = config_cls.from_dict(fields)
     except (ValueError, TypeError) as error:
-        _fail(path, f"config.json is not a valid {config_class.__name__} (the config of {learner}): {error}")
-    return learner, fields, config
+        _fail(path, f"config.json is not a valid {config_cls.__name__} (the config of {algorithm}): {error}")
+    return algorithm, fields, config
 
 
 # -- metrics.csv -------------------------------------------------------------------------------------------------
@@ -247,10 +239,10 @@ def _increasing(path: Path, name: str, column: str, values: np.ndarray, strictly
                     f"{_show(values[row - 1])}; expected {order} {column}")
 
 
-def _check_metrics(path: Path, learner: str, budget: int) -> int:
+def _check_metrics(path: Path, budget: int) -> int:
     """Checks ``metrics.csv``; returns its last row's frames."""
     name = "metrics.csv"
-    table = _read_csv(path, name, METRIC_COLUMNS if learner == MOIIM else BASELINE_METRIC_COLUMNS)
+    table = _read_csv(path, name, METRIC_COLUMNS)
     _increasing(path, name, "generation", _integers(path, name, table, "generation", 0), strictly=True)
     frames = _integers(path, name, table, "frames", 1)
     _increasing(path, name, "frames", frames, strictly=True)

@@ -45,11 +45,47 @@ from pymoo.operators.survival.rank_and_crowding.metrics import get_crowding_func
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 
 from moiim.registry import PolicyRegistry
+from moiim.run.config import check_number, check_probability
 from moiim.teams import Teams
+from moiim.validation import check, is_int
 
 _CROWDING = get_crowding_function("cd")  # NSGA-II crowding distance, pymoo's implementation
 CROSSOVERS = ("policy", "team")
 """The two readings of alg. 3's single-point crossover (see the module docstring)."""
+
+
+@dataclass(frozen=True)
+class MainlandSettings:
+    """The fields of an NSGA-II mainland of teams (MOI-IM's, MO-AIM's): a mixin of a learner's config, listed
+    before ``moiim.run.config.RunConfig`` in its bases, whose ``__post_init__`` it extends."""
+
+    population_size: int = 20
+    """``M``, teams on a mainland. [A] (the paper gives none)"""
+    n_elites: int = 5
+    """``e``, elite teams kept each generation and at migration. [A]"""
+    mutation_prob: float = 0.3
+    """``m_p``: probability that a policy of a new team is mutated (paper 4.2.2)."""
+    mutation_fraction: float = 0.15
+    """``m_f``: fraction of a mutated policy's weights perturbed (paper 4.2.2)."""
+    mutation_std_scale: float = 0.1
+    """Std of the Gaussian noise on a perturbed weight, relative to ``|w|`` (as MERL). [A]"""
+    crossover: str = "policy"
+    """The single-point crossover (module docstring): ``"policy"``, one-point on the flat vectors of two same-class
+    policies; ``"team"``, one-point over the team's list of policies, which hands the elite's policies to the child
+    whole. [A]"""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()  # type: ignore[misc]  # RunConfig's, next in the config's bases
+        owner = type(self).__name__
+        for name, low in (("population_size", 2), ("n_elites", 1)):
+            value = getattr(self, name)
+            check(owner, name, value, is_int(value) and value >= low, f"expected an integer >= {low}")
+        check(owner, "n_elites", self.n_elites, self.n_elites < self.population_size,
+              f"expected fewer than population_size={self.population_size}")
+        check_probability(owner, "mutation_prob", self.mutation_prob)
+        check_probability(owner, "mutation_fraction", self.mutation_fraction)
+        check_number(owner, "mutation_std_scale", self.mutation_std_scale, 0.0, strict=False)
+        check(owner, "crossover", self.crossover, self.crossover in CROSSOVERS, f"expected one of {CROSSOVERS}")
 
 
 def _check_fitness(phi: np.ndarray, n_teams: int | None = None) -> np.ndarray:

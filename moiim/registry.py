@@ -37,7 +37,7 @@ import pandas as pd
 import torch
 
 from mining_env.config import CLASS_NAMES, N_CLASSES
-from moiim.storage import write_csv_atomic
+from moiim.run.storage import write_csv_atomic
 from moiim.teams import Teams
 
 ORIGINS: tuple[str, ...] = ("init", "crossover", "mutation", "crossover+mutation", "es", "ddpg", "mutation+ppo")

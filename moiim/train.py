@@ -15,30 +15,24 @@ counted as a frame. Randomness: one ``numpy.random.Generator`` for the bookkeepi
 and one ``torch.Generator`` for ES noise and minibatches, both seeded by ``TrainConfig.seed`` and checkpointed,
 so that a resumed run continues exactly as if it had never stopped.
 
-The run directory holds ``config.json`` (:func:`config_json`: the config and the environment version),
-``metrics.csv`` (a row per generation), ``pareto_front.csv`` and ``pareto_teams.pt`` (the final population's
-non-dominated teams and their weights), ``lineage.csv`` (every policy and its parents), ``checkpoint.pt`` and
-``training.png``. All are written atomically.
+:class:`MOIIM` is a learner of the run layer (``moiim.run.loop.Learner``): ``moiim.run.loop.train(MOIIM, config,
+out)`` runs it into the run directory of ``moiim.run.directory`` (``pareto_front.csv`` and ``pareto_teams.pt`` hold
+the last evaluated population's non-dominated teams), to which it adds ``lineage.csv`` (every policy and its
+parents), ``islands.csv`` and ``best_teams.csv`` (``moiim.diagnostics``).
 """
 
 from __future__ import annotations
 
-import json
-import logging
-import time
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
 import torch
-from tqdm import tqdm
 
-from leaderboard.metrics import hypervolume, pareto_front
-from mining_env import ENV_VERSION
 from mining_env.config import CLASS_NAMES, N_CLASSES, layout_for_seed
 from moiim.composition import softmax, update_weights
-from moiim.config import RUN_CONTROL_FIELDS, TrainConfig
+from moiim.config import TrainConfig
 from moiim.diagnostics import BEST_TEAM_COLUMNS, ISLAND_COLUMNS, slot_shares, team_origins
 from moiim.evaluation import Evaluation, TeamEvaluator
 from moiim.island import Island, IslandPlan
@@ -46,20 +40,20 @@ from moiim.mainland import next_generation, progress_shaped
 from moiim.migration import migrate
 from moiim.policy import n_parameters, random_vectors
 from moiim.registry import PolicyRegistry
-from moiim.storage import load_checkpoint, save_checkpoint, write_csv_atomic, write_json_atomic
+from moiim.run.directory import front_outputs, mu_columns, read_config
+from moiim.run.fronts import front_indices, team_metrics
+from moiim.run.storage import write_csv_atomic
 from moiim.teams import Teams, sample_teams
-
-_log = logging.getLogger("moiim")
-
-CHECKPOINT = "checkpoint.pt"
-CHECKPOINT_FORMAT = 4
-"""Bumped whenever a checkpoint's content changes meaning (2: the islands record every slot a policy plays;
-3: the diagnostics of ``islands.csv`` and ``best_teams.csv``; 4: the islands' Adam states are one flat tensor per
-network, ``moiim.flat_parameters``)."""
 
 
 class MOIIM:
-    """The state of a MOI-IM run and the steps of alg. 2 that change it."""
+    """The state of a MOI-IM run and the steps of alg. 2 that change it: a ``moiim.run.loop.Learner``."""
+
+    ALGORITHM = "moiim"
+    CHECKPOINT_FORMAT = 5
+    """Bumped whenever a checkpoint's content changes meaning (2: the islands record every slot a policy plays;
+    3: the diagnostics of ``islands.csv`` and ``best_teams.csv``; 4: the islands' Adam states are one flat tensor
+    per network, ``moiim.flat_parameters``; 5: the run layer's checkpoint, the learner's state under ``learner``)."""
 
     def __init__(self, config: TrainConfig):
         self.config = config
@@ -75,9 +69,7 @@ class MOIIM:
         self.w = np.zeros(N_CLASSES)  # mu = softmax(w): uniform at the start
         self.generation = 0
         self.frames = 0
-        self.wall_seconds = 0.0
         self.period_credits = np.zeros(N_CLASSES)
-        self.metrics: list[dict[str, Any]] = []
         self.island_rows: list[dict[str, Any]] = []  # islands.csv: a row per island per period end
         self.best_team_rows: list[dict[str, Any]] = []  # best_teams.csv: a row per new best team
         self.teams: Teams | None = None
@@ -95,6 +87,14 @@ class MOIIM:
         self.archive_elites(generation)
         for island in self.islands:
             island.draw_parent(self.registry, self.target, self.rng)
+
+    def step(self) -> None:
+        """One generation of alg. 2's loop (lines 10-14)."""
+        plans = self.plan_island_steps()                         # the islands' draws, made first
+        generation = self.mainland_generation(plans)             # alg. 2 line 10, alg. 3
+        self.island_steps(plans)                                 # alg. 2 line 11, alg. 4 lines 4-6
+        if (self.generation - 1) % self.config.migration_period == 0:  # generation 1 was alg. 2 line 7
+            self.end_period(generation)                          # alg. 2 lines 12-14
 
     def _random_teams(self, n_teams: int, pool_size: int = 0) -> Teams:
         """``n_teams`` teams drawn with ``mu`` from fresh random pools of ``pool_size`` policies per class (``0``:
@@ -220,20 +220,12 @@ class MOIIM:
     # -- reporting -----------------------------------------------------------------------------------------------
     def metrics_row(self) -> dict[str, Any]:
         ev = self.last
-        best = int(np.argmax(ev.refined_fraction))
-        row: dict[str, Any] = {
-            "generation": self.generation, "frames": self.frames, "wall_seconds": round(self.wall_seconds, 3),
-            "best_refined_fraction": float(ev.refined_fraction[best]),
-            "mean_refined_fraction": float(ev.refined_fraction.mean()),
-            "hypervolume": hypervolume(ev.phi_normalised),
-            "best_phi0_normalised": float(ev.phi_normalised[:, 0].max()),
-            "best_phi1_normalised": float(ev.phi_normalised[:, 1].max()),
-            **slot_shares(self.registry, self.teams[:self.config.n_elites]),
-        }
-        mu = softmax(self.w)
+        row: dict[str, Any] = {**team_metrics(ev.phi_normalised, ev.refined_fraction),
+                               **slot_shares(self.registry, self.teams[:self.config.n_elites])}
+        mu = mu_columns(softmax(self.w))
         for c, name in enumerate(CLASS_NAMES):
             island = self.islands[c]
-            row[f"mu_{name}"] = float(mu[c])
+            row[f"mu_{name}"] = mu[f"mu_{name}"]
             row[f"elite_archive_{name}"] = len(island.elite)
             row[f"novelty_archive_{name}"] = len(island.novelty)
             for key in ("ae_loss", "es_novelty", "critic_loss", "actor_loss"):
@@ -241,29 +233,25 @@ class MOIIM:
         return row
 
     def pareto_front(self) -> tuple[pd.DataFrame, dict[str, torch.Tensor]]:
-        """The last evaluated population's non-dominated teams: a table, and their classes and weights."""
+        """The last evaluated population's non-dominated teams: a table, and their classes, ids and weights."""
         ev, teams = self.last, self.evaluated_teams
-        front = pareto_front(ev.phi_normalised)
-        on_front = [int(np.flatnonzero((ev.phi_normalised == point).all(axis=1))[0]) for point in front]
-        table = pd.DataFrame({
-            "team": on_front, "phi0": ev.phi[on_front, 0], "phi1": ev.phi[on_front, 1],
-            "phi0_norm": ev.phi_normalised[on_front, 0], "phi1_norm": ev.phi_normalised[on_front, 1],
-            "refined_fraction": ev.refined_fraction[on_front],
-            **{f"n_{name}": teams.composition()[on_front, c] for c, name in enumerate(CLASS_NAMES)},
-        })
-        weights = {"classes": torch.from_numpy(teams.classes[on_front].copy()),
-                   "ids": torch.from_numpy(teams.ids[on_front].copy()),
-                   "vectors": self.registry.vectors(teams.ids[on_front].reshape(-1)).reshape(
-                       len(on_front), teams.team_size, -1)}
-        return table, weights
+        on_front = front_indices(ev.phi_normalised)
+        vectors = self.registry.vectors(teams.ids[on_front].reshape(-1)).reshape(len(on_front), teams.team_size, -1)
+        return front_outputs(ev.phi[on_front], ev.phi_normalised[on_front], ev.refined_fraction[on_front],
+                             teams.classes[on_front], vectors, teams=on_front,
+                             extra={"ids": torch.from_numpy(teams.ids[on_front].copy())})
+
+    def write_files(self, out: Path, final: bool) -> None:
+        """MOI-IM's own files: the diagnostics after every generation, the lineage at the end."""
+        write_csv_atomic(out / "islands.csv", pd.DataFrame(self.island_rows, columns=ISLAND_COLUMNS))
+        write_csv_atomic(out / "best_teams.csv", pd.DataFrame(self.best_team_rows, columns=BEST_TEAM_COLUMNS))
+        if final:
+            self.registry.write_lineage(out / "lineage.csv")
 
     # -- checkpoints ---------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         return {
-            "format": CHECKPOINT_FORMAT,
-            "config": self.config.to_dict(), "generation": self.generation, "frames": self.frames,
-            "wall_seconds": self.wall_seconds, "w": torch.from_numpy(self.w.copy()),
-            "period_credits": torch.from_numpy(self.period_credits.copy()),
+            "w": torch.from_numpy(self.w.copy()), "period_credits": torch.from_numpy(self.period_credits.copy()),
             "rng": self.rng.bit_generator.state, "generator": self.generator.get_state(),
             "registry": self.registry.state_dict(),
             "islands": [island.state_dict() for island in self.islands],
@@ -271,126 +259,32 @@ class MOIIM:
                       "classes": torch.from_numpy(self.teams.classes.copy())},
             "evaluated_teams": {"ids": torch.from_numpy(self.evaluated_teams.ids.copy()),
                                 "classes": torch.from_numpy(self.evaluated_teams.classes.copy())},
-            "metrics": self.metrics, "island_rows": self.island_rows, "best_team_rows": self.best_team_rows,
+            "island_rows": self.island_rows, "best_team_rows": self.best_team_rows,
             "last": {name: torch.from_numpy(np.array(getattr(self.last, name))) for name in _KEPT_EVALUATION},
         }
 
-    @classmethod
-    def from_state_dict(cls, state: dict[str, Any]) -> "MOIIM":
-        run = cls(TrainConfig.from_dict(state["config"]))
-        run.generation, run.frames, run.wall_seconds = state["generation"], state["frames"], state["wall_seconds"]
-        run.w, run.period_credits = state["w"].numpy().copy(), state["period_credits"].numpy().copy()
-        run.rng.bit_generator.state = state["rng"]
-        run.generator.set_state(state["generator"])
-        run.registry = PolicyRegistry.from_state_dict(state["registry"])
-        for island, island_state in zip(run.islands, state["islands"]):
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.w, self.period_credits = state["w"].numpy().copy(), state["period_credits"].numpy().copy()
+        self.rng.bit_generator.state = state["rng"]
+        self.generator.set_state(state["generator"])
+        self.registry = PolicyRegistry.from_state_dict(state["registry"])
+        for island, island_state in zip(self.islands, state["islands"]):
             island.load_state_dict(island_state)
-        run.teams = Teams(state["teams"]["ids"].numpy(), state["teams"]["classes"].numpy())
-        run.evaluated_teams = Teams(state["evaluated_teams"]["ids"].numpy(),
-                                    state["evaluated_teams"]["classes"].numpy())
-        run.metrics = list(state["metrics"])
-        run.island_rows, run.best_team_rows = list(state["island_rows"]), list(state["best_team_rows"])
-        run.last = Evaluation(**{name: state["last"][name].numpy() for name in _KEPT_EVALUATION},
-                              frames=0, rollout=None)
-        return run
+        self.teams = Teams(state["teams"]["ids"].numpy(), state["teams"]["classes"].numpy())
+        self.evaluated_teams = Teams(state["evaluated_teams"]["ids"].numpy(),
+                                     state["evaluated_teams"]["classes"].numpy())
+        self.island_rows, self.best_team_rows = list(state["island_rows"]), list(state["best_team_rows"])
+        self.last = Evaluation(**{name: state["last"][name].numpy() for name in _KEPT_EVALUATION},
+                               frames=0, rollout=None)
 
 
 _KEPT_EVALUATION = ("phi", "phi_normalised", "refined_fraction", "class_credits")
 """What a checkpoint keeps of the last evaluation: enough for the metrics and the Pareto-front outputs."""
 
 
-def _write_outputs(run: MOIIM, out: Path, final: bool) -> None:
-    write_csv_atomic(out / "metrics.csv", pd.DataFrame(run.metrics))
-    write_csv_atomic(out / "islands.csv", pd.DataFrame(run.island_rows, columns=ISLAND_COLUMNS))
-    write_csv_atomic(out / "best_teams.csv", pd.DataFrame(run.best_team_rows, columns=BEST_TEAM_COLUMNS))
-    if final:
-        table, weights = run.pareto_front()
-        write_csv_atomic(out / "pareto_front.csv", table)
-        save_checkpoint(out / "pareto_teams.pt", weights)
-        run.registry.write_lineage(out / "lineage.csv")
-
-
-def train(config: TrainConfig, out: str | Path, resume: bool = False, progress: bool = True,
-          max_generations: int | None = None) -> pd.DataFrame:
-    """Run MOI-IM until ``config.total_frames`` frames, writing into ``out``; returns the metrics.
-
-    A run stops at the end of the first generation that reaches ``total_frames``, so it may run a little past it.
-    ``resume=True`` continues from ``out/checkpoint.pt``, whose config must equal ``config`` but for the
-    run-control fields (``moiim.config.RUN_CONTROL_FIELDS``: a finished run can be extended); without a
-    checkpoint it starts afresh. Either way it logs (``logging``, logger ``moiim``) where it starts from.
-    ``max_generations`` stops early, as a kill would.
-    """
-    out = Path(out)
-    checkpoint = out / CHECKPOINT
-    if resume and not checkpoint.exists():
-        _log.info("--resume: no checkpoint in %s yet; starting the run afresh from generation 0", out)
-    if resume and checkpoint.exists():
-        state = load_checkpoint(checkpoint)
-        written = state.get("format", 1)  # checkpoints before formats were numbered are format 1
-        if written != CHECKPOINT_FORMAT:
-            raise ValueError(f"--resume: {checkpoint} has checkpoint format {written}, this version reads format "
-                             f"{CHECKPOINT_FORMAT}; start the run again in a new directory")
-        stored = TrainConfig.from_dict(state["config"])
-        if not stored.resumable_as(config):
-            raise ValueError(f"--resume: {checkpoint} was written by another config; its config.json is the one "
-                             f"to resume with (only {', '.join(RUN_CONTROL_FIELDS)} may change)")
-        state["config"] = config.to_dict()
-        write_json_atomic(out / "config.json", config_json(config))
-        run = MOIIM.from_state_dict(state)
-        _log.info("--resume: continuing %s from its checkpoint at generation %d, %d frames", out, run.generation,
-                  run.frames)
-    else:
-        if (out / "metrics.csv").exists() and not resume:
-            raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
-        out.mkdir(parents=True, exist_ok=True)
-        write_json_atomic(out / "config.json", config_json(config))
-        run = MOIIM(config)
-        started = time.perf_counter()
-        run.start()
-        run.wall_seconds += time.perf_counter() - started
-        run.metrics.append(run.metrics_row())
-
-    bar = tqdm(total=config.total_frames, initial=min(run.frames, config.total_frames), unit="frame",
-               unit_scale=True, disable=not progress, dynamic_ncols=True)
-    done, last_checkpoint = 0, time.monotonic()
-    while run.frames < config.total_frames and (max_generations is None or done < max_generations):
-        started, frames_before = time.perf_counter(), run.frames
-        plans = run.plan_island_steps()                                 # the islands' draws, made first
-        generation = run.mainland_generation(plans)                     # alg. 2 line 10, alg. 3
-        run.island_steps(plans)                                         # alg. 2 line 11, alg. 4 lines 4-6
-        if (run.generation - 1) % config.migration_period == 0:       # generation 1 was alg. 2 line 7
-            run.end_period(generation)                                  # alg. 2 lines 12-14
-        run.wall_seconds += time.perf_counter() - started
-        run.metrics.append(run.metrics_row())
-        done += 1
-        row = run.metrics[-1]
-        bar.update(min(run.frames, config.total_frames) - min(frames_before, config.total_frames))
-        bar.set_postfix(gen=run.generation, best=f"{row['best_refined_fraction']:.2f}",
-                        hv=f"{row['hypervolume']:.3f}")
-        minutes = (time.monotonic() - last_checkpoint) / 60
-        overdue = 0 < config.checkpoint_minutes <= minutes
-        if run.generation % config.checkpoint_every == 0 or overdue:
-            save_checkpoint(checkpoint, run.state_dict())
-            last_checkpoint = time.monotonic()
-        _write_outputs(run, out, final=False)
-    bar.close()
-    save_checkpoint(checkpoint, run.state_dict())
-    _write_outputs(run, out, final=True)
-    if run.frames >= config.total_frames:
-        from leaderboard.figures import plot_run
-
-        plot_run(out)
-    return pd.DataFrame(run.metrics)
-
-
-def config_json(config: TrainConfig) -> dict[str, Any]:
-    """What ``config.json`` holds: the config's fields and the environment version the run played."""
-    return {"env_version": ENV_VERSION, **config.to_dict()}
-
-
 def load_config(out: str | Path) -> TrainConfig:
-    """The config of the run in ``out``; its ``env_version`` is dropped (a run written before it was recorded has
-    none), ``leaderboard.validate`` is what checks it."""
-    values = json.loads((Path(out) / "config.json").read_text())
-    values.pop("env_version", None)
+    """The config of the MOI-IM run in ``out`` (its ``config.json``)."""
+    algorithm, values = read_config(out)
+    if algorithm != MOIIM.ALGORITHM:
+        raise ValueError(f"{out} holds a run of {algorithm}, not of {MOIIM.ALGORITHM}")
     return TrainConfig.from_dict(values)

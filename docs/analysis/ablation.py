@@ -23,7 +23,7 @@ import pandas as pd
 
 from leaderboard.score import best_refined_within
 from moiim.config import NESTED_CONFIGS, PRESETS
-from moiim.storage import write_csv_atomic
+from moiim.run.storage import write_csv_atomic
 from moiim.train import load_config
 
 BUDGETS = (500_000, 1_500_000, 3_000_000)

@@ -24,7 +24,7 @@ from scipy.sparse.csgraph import connected_components
 from mining_env.config import N_CLASSES, REFINED, layout_for_seed
 from mining_env.engine import BatchedMiningEngine
 from moiim.policy import PolicyStack
-from moiim.storage import load_checkpoint
+from moiim.run.storage import load_checkpoint
 from moiim.train import load_config
 
 INITIALS = "REF"

@@ -42,8 +42,9 @@ from moiim.buffers import TrajectoryBuffer
 from moiim.ddpg import DDPGLearner
 from moiim.diagnostics import toward_ore
 from moiim.policy import PolicyStack, random_vectors
-from moiim.storage import load_checkpoint
-from moiim.train import CHECKPOINT, load_config
+from moiim.run.storage import load_checkpoint
+from moiim.run.directory import CHECKPOINT
+from moiim.train import load_config
 
 
 def class_utility(engine: BatchedMiningEngine, policy) -> tuple[np.ndarray, float]:
@@ -89,7 +90,7 @@ def main(run_dirs: list[str], updates: list[int], fresh: bool = False, action_l2
         layout = layout_for_seed(env)
         engine = BatchedMiningEngine(env, layout, batch_size=1)
         classes = engine.agent_classes[0]
-        state = load_checkpoint(run_dir / CHECKPOINT)
+        state = load_checkpoint(run_dir / CHECKPOINT)["learner"]
         ddpg = config.ddpg if action_l2 is None else dataclasses.replace(config.ddpg, action_l2=action_l2)
         learners, buffers = [], []
         for cls, island_state in enumerate(state["islands"]):

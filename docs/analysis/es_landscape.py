@@ -58,8 +58,9 @@ from mining_env.config import CLASS_NAMES  # noqa: E402
 from moiim.island import Island  # noqa: E402
 from moiim.mainland import mutate  # noqa: E402
 from moiim.novelty_es import ESConfig, draw_noise, es_step, knn_novelty, perturbed  # noqa: E402
-from moiim.storage import load_checkpoint, write_csv_atomic  # noqa: E402
-from moiim.train import CHECKPOINT, MOIIM  # noqa: E402
+from moiim.run.storage import load_checkpoint, write_csv_atomic  # noqa: E402
+from moiim.run.directory import CHECKPOINT  # noqa: E402
+from moiim.train import MOIIM, load_config  # noqa: E402
 
 DIVERGED = 1e-3
 """A perturbation's trajectory has left its parent's once a sensor differs by more than this."""
@@ -160,7 +161,10 @@ def main() -> None:
     torch.set_num_threads(1)
     rows, climbs, own_sigma = [], [], {}
     for run_dir in args.runs:
-        run = MOIIM.from_state_dict(load_checkpoint(run_dir / CHECKPOINT))
+        state = load_checkpoint(run_dir / CHECKPOINT)
+        run = MOIIM(load_config(run_dir))
+        run.load_state_dict(state["learner"])
+        run.generation, run.frames = state["generation"], state["frames"]
         es, name = run.config.es, f"{run_dir.parent.name}/{run_dir.name}"
         own_sigma[name] = es.sigma
         for island in run.islands:

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from mining_env.config import layout_for_seed
-from moiim.config import PRESETS, make_train_config
+from moiim.config import PRESETS, preset_config
 from moiim.evaluation import TeamEvaluator
 from moiim.policy import random_vectors
 
@@ -34,7 +34,7 @@ def main() -> None:
     torch.set_num_threads(1)
     print("seed  scale  P(refine >= 1)  P(credit > 0): rover  excavator  refiner")
     for seed in args.seeds:
-        env = make_train_config(args.preset, seed=seed).env_config()
+        env = preset_config(args.preset, seed=seed).env_config()
         layout = layout_for_seed(env)
         evaluator = TeamEvaluator(env, layout)
         classes = np.tile(np.asarray(layout.agent_classes), (BATCH, 1))

@@ -28,7 +28,7 @@ from leaderboard.figures import plot_seeds
 from leaderboard.score import best_refined_within
 from moiim.config import PRESETS
 from moiim.diagnostics import operator_summary
-from moiim.storage import write_csv_atomic
+from moiim.run.storage import write_csv_atomic
 from moiim.train import load_config
 
 BUDGETS = (500_000, 1_500_000)

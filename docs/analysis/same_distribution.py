@@ -22,7 +22,7 @@ import pandas as pd
 from scipy.stats import mannwhitneyu
 
 from leaderboard.score import best_refined_within
-from moiim.storage import write_csv_atomic
+from moiim.run.storage import write_csv_atomic
 from moiim.train import load_config
 
 METRICS = ("best_refined_fraction", "mean_refined_fraction", "hypervolume", "elite_slots_island",

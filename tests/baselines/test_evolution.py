@@ -5,11 +5,12 @@ import pandas as pd
 import pytest
 import torch
 
-from baselines.evolution import NSGA2Config, NSGA2Learner, SPEA2Config, SPEA2Learner
-from baselines.run import draw_composition, read_final_mu, train
+from baselines.evolution import NSGA2Config, NSGA2Learner, SPEA2Config, SPEA2Learner, draw_composition
 from moiim.evaluation import TeamEvaluator
 from moiim.policy import n_parameters, random_vectors
-from moiim.storage import load_checkpoint
+from moiim.run.directory import read_final_mu
+from moiim.run.loop import train
+from moiim.run.storage import load_checkpoint
 
 # Coupling 1 and presence only: random teams refine ores, so that selection has fitness to work on.
 SCORING = (("coupling", 1), ("presence_only", True))

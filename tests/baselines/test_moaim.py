@@ -10,9 +10,9 @@ from baselines import allocation
 from moiim import composition
 from baselines.moaim import MOAIMConfig, MOAIMLearner
 from baselines.policy_gradient import actor_vector
-from baselines.run import train
+from moiim.run.loop import train
 from moiim.evaluation import TeamEvaluator
-from moiim.storage import load_checkpoint
+from moiim.run.storage import load_checkpoint
 
 SCORING = (("coupling", 1), ("presence_only", True))
 T = 50

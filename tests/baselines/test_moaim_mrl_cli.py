@@ -13,9 +13,10 @@ import pytest
 import torch
 
 from baselines.__main__ import main
-from baselines.learners import LEARNERS, make_config
-from baselines.run import FRONT_COLUMNS, METRIC_COLUMNS, train
-from moiim.storage import load_checkpoint, write_json_atomic
+from baselines.learners import LEARNERS
+from moiim.run.directory import FRONT_COLUMNS, METRIC_COLUMNS
+from moiim.run.loop import train
+from moiim.run.storage import load_checkpoint, write_json_atomic
 
 ROOT = Path(__file__).resolve().parents[2]
 CLI_ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -27,8 +28,8 @@ FRAMES = {"moaim": 9_000, "mrl": 9 * 450}  # about 8 and exactly 9 generations
 
 
 def tiny(algorithm, **changes):
-    return make_config(algorithm, "c3", env_overrides=tuple(SCORING.items()), checkpoint_every=1,
-                       **{**TINY[algorithm], "total_frames": FRAMES[algorithm], **changes})
+    return LEARNERS[algorithm].preset("c3", env_overrides=tuple(SCORING.items()), checkpoint_every=1,
+                                      **{**TINY[algorithm], "total_frames": FRAMES[algorithm], **changes})
 
 
 def comparable(metrics: pd.DataFrame) -> pd.DataFrame:
@@ -45,8 +46,6 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path, algorithm):
     reference = tmp_path / "reference"
     spec = LEARNERS[algorithm]
     expected = train(spec.learner, config, reference, progress=False)
-    if spec.finish is not None:
-        spec.finish(reference)
     killed = tmp_path / "killed"
     write_json_atomic(killed / "config.json", {"algorithm": algorithm, **config.to_dict()})
     process = subprocess.Popen(cli(algorithm, killed), env=CLI_ENV, cwd=ROOT)

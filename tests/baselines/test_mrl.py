@@ -10,10 +10,10 @@ from baselines import allocation
 from moiim import composition
 from baselines.mrl import MRLConfig, MRLLearner
 from baselines.policy_gradient import AgentVecEnv, actor_vector
-from baselines.run import train
+from moiim.run.loop import train
 from mining_env.config import fitness_bounds
 from moiim.evaluation import TeamEvaluator
-from moiim.storage import load_checkpoint
+from moiim.run.storage import load_checkpoint
 
 SCORING = (("coupling", 1), ("presence_only", True))
 T = 50

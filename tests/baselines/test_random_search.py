@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from baselines.random_search import RandomSearchConfig, _class_shared, random_search
-from leaderboard.metrics import pareto_front
+from moiim.run.fronts import pareto_front
 from mining_env.config import layout_for_seed, make_config
 from moiim.policy import PolicyStack, random_vectors
 

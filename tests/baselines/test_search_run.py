@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from baselines.random_search import random_search
-from baselines.run import train
+from moiim.run.loop import train
 from baselines.search import RandomSearchLearner, RandomSearchRunConfig
 from mining_env.config import layout_for_seed
 from moiim.evaluation import TeamEvaluator

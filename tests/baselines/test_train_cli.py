@@ -1,4 +1,4 @@
-"""``python -m baselines train ALGO``: the run directory every learner writes, kill -9 and --resume, the flags."""
+"""``python -m baselines train LEARNER``: the run directory every learner writes, kill -9 and --resume, the flags."""
 
 import json
 import os
@@ -13,9 +13,12 @@ import pytest
 import torch
 
 from baselines.__main__ import main
-from baselines.learners import ALGORITHMS, LEARNERS, make_config
-from baselines.run import FRONT_COLUMNS, METRIC_COLUMNS, field_docs, train
-from moiim.storage import load_checkpoint, write_json_atomic
+from baselines.learners import LEARNERS
+from mining_env.config import PRESETS as ENV_PRESETS
+from moiim.run.config import field_docs
+from moiim.run.directory import FRONT_COLUMNS, METRIC_COLUMNS
+from moiim.run.loop import train
+from moiim.run.storage import load_checkpoint, write_json_atomic
 
 ROOT = Path(__file__).resolve().parents[2]
 CLI_ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -28,8 +31,8 @@ FIXED_GENERATIONS = [name for name in LEARNERS if name in TINY]
 
 
 def tiny(algorithm, **changes):
-    return make_config(algorithm, "c3", env_overrides=tuple(SCORING.items()), checkpoint_every=1,
-                       **{**TINY[algorithm], **changes})
+    return LEARNERS[algorithm].preset("c3", env_overrides=tuple(SCORING.items()), checkpoint_every=1,
+                                      **{**TINY[algorithm], **changes})
 
 
 def comparable(metrics: pd.DataFrame) -> pd.DataFrame:
@@ -86,7 +89,7 @@ def test_every_learner_writes_the_run_directory_of_the_protocol(tmp_path, algori
         assert (tmp_path / name).stat().st_size > 0, name
     assert json.loads((tmp_path / "config.json").read_text())["algorithm"] == algorithm
     metrics = pd.read_csv(tmp_path / "metrics.csv")
-    assert tuple(metrics.columns[:len(METRIC_COLUMNS)]) == METRIC_COLUMNS and "front_size" in metrics
+    assert tuple(metrics.columns[:len(METRIC_COLUMNS)]) == METRIC_COLUMNS
     front = pd.read_csv(tmp_path / "pareto_front.csv")
     assert tuple(front.columns) == FRONT_COLUMNS
     assert front["phi0_norm"].is_monotonic_increasing and front["phi1_norm"].is_monotonic_decreasing
@@ -101,38 +104,40 @@ def test_every_learner_writes_the_run_directory_of_the_protocol(tmp_path, algori
               tmp_path, resume=True, progress=False)
 
 
-def test_every_config_field_has_a_docstring_and_every_learner_has_c3_and_c4():
+def test_every_config_field_has_a_docstring_and_every_learner_plays_every_environment_preset():
+    import dataclasses
+
     for name, spec in LEARNERS.items():
         docs = field_docs(spec.config)
-        import dataclasses
-
         assert {f.name for f in dataclasses.fields(spec.config)} <= set(docs), name
-        assert {"c3", "c4"} <= set(spec.presets)
-        assert make_config(name, "c4").env_preset == "c4"
+        for env_preset in ENV_PRESETS:
+            config = spec.preset(env_preset)
+            assert isinstance(config, spec.config) and config.env_preset == env_preset, (name, env_preset)
 
 
 def test_any_mining_env_preset_plays(monkeypatch):
     from mining_env import config as env_config
 
     monkeypatch.setitem(env_config.PRESETS, "rung", env_config.PRESETS["c3"].replace(coupling=2))
-    assert make_config("nsga2", "rung").env_config().coupling == 2
-    with pytest.raises(ValueError, match="unknown to spea2"):
-        make_config("spea2", "nope")
+    assert LEARNERS["nsga2"].preset("rung").env_config().coupling == 2
+    with pytest.raises(ValueError, match="preset='nope' is unknown"):
+        LEARNERS["spea2"].preset("nope")
 
 
-def test_help_lists_every_learner_its_presets_and_fields(capsys):
+def test_help_lists_every_learner_and_its_fields(capsys):
     with pytest.raises(SystemExit):
         main(["train", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    for name in ALGORITHMS:
+    for name in LEARNERS:
         assert f"{name}:" in text
-    assert "moaim: MO-AIM" in text and "mrl: MRL" in text and "presets c3, c4" in text
+    assert "moaim: MO-AIM" in text and "mrl: MRL" in text and "c4-wholemap" in text
     assert "population_size = 20" in text and "batch_size = 64" in text and "[A" in text
+    assert "immigrants = 0" in text  # MOI-IM's TrainConfig, listed once for its five learners
 
 
 @pytest.mark.parametrize("argv, words", [
     (["train", "moaim", "--mu", "1,1,1"], "not to moaim"), (["train", "mrl", "--set", "n_islands=0"], "n_islands=0"),
-    (["train", "nsga2", "--preset", "c9"], "unknown to nsga2"),
+    (["train", "nsga2", "--preset", "c9"], "preset='c9' is unknown"),
     (["train", "nsga2", "--mu", "1,2"], "three non-negative weights"),
     (["train", "nsga2", "--mu", "1,1,1", "--mu-from", "x"], "not allowed with"),
     (["train", "random-search", "--mu", "1,1,1"], "not to random-search"),

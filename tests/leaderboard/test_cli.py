@@ -6,17 +6,15 @@ import shutil
 import pandas as pd
 import pytest
 
-from baselines.learners import make_config, train_learner
+from baselines.learners import LEARNERS
 from leaderboard.__main__ import main
-from moiim.config import make_train_config
-from moiim.train import train
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "mine"
-    train_learner("random-search", make_config("random-search", "c1", seed=0, total_frames=3000), out,
-                  progress=False)
+    spec = LEARNERS["random-search"]
+    spec.train(spec.preset("c1", seed=0, total_frames=3000), out, progress=False)
     return out
 
 
@@ -49,11 +47,12 @@ def test_a_submission_does_not_replace_the_leaderboards_own_runs(run_dir, tmp_pa
 
 def test_a_moiim_run_is_named_by_its_preset_and_a_variant_must_be_named(tmp_path, capsys):
     tuned, variant = tmp_path / "tuned", tmp_path / "variant"
-    train(make_train_config("tuned-c1", total_frames=1500), tuned, progress=False)
-    train(make_train_config("tuned-c1", total_frames=1500, immigrants=2), variant, progress=False)
+    spec = LEARNERS["moiim-tuned"]
+    spec.train(spec.preset("c1", total_frames=1500), tuned, progress=False)
+    spec.train(spec.preset("c1", total_frames=1500, immigrants=2), variant, progress=False)
     results = tmp_path / "results"
     assert main(["submit", str(variant), "--results", str(results)]) == 2
-    assert "is no MOI-IM learner's preset" in capsys.readouterr().err
+    assert "is no learner's preset" in capsys.readouterr().err
     assert main(["submit", str(tuned), "--results", str(results)]) == 0
     assert "moiim-tuned" in set(pd.read_csv(results / "runs.csv")["learner"])
 

@@ -4,7 +4,7 @@ import matplotlib.image
 import numpy as np
 import pandas as pd
 
-from leaderboard.figures import PAPER_FIGURES, median_front, paper_figures, plot_lineage, plot_run, plot_seeds
+from leaderboard.figures import PAPER_FIGURES, median_front, paper_figures, plot_lineage, plot_seeds
 from leaderboard.metrics import running_best
 from leaderboard.score import lineage_rows
 
@@ -35,25 +35,6 @@ def test_plot_seeds_writes_one_png_for_several_groups(tmp_path):
     lines = pd.DataFrame({"learner": ["planner"] * 2, "best_refined_end": [1.0, 1.0]})
     with_lines = plot_seeds(groups, tmp_path / "lines.png", "with a reference", lines)
     assert with_lines.read_bytes() != out.read_bytes()
-
-
-def test_plot_run_draws_the_island_row_with_or_without_the_ddpg_measure(tmp_path):
-    """A run from before ``ddpg_toward_ore`` was measured still gets its figure, with that panel marked empty."""
-    from moiim.diagnostics import ISLAND_COLUMNS
-
-    frames = np.arange(1, 11) * 100
-    metrics = _metrics(frames, np.linspace(0, 0.5, 10)).assign(
-        hypervolume=0.1, elite_slots_island=0.2, elite_slots_island_lineage=0.5)
-    islands = pd.DataFrame([{column: 0.5 for column in ISLAND_COLUMNS} | {"frames": f, "class": name}
-                            for f in frames for name in ("rover", "excavator", "refiner")])
-    sizes = []
-    for name, table in (("new", islands), ("old", islands.drop(columns=["ddpg_toward_ore", "ddpg_saturation"]))):
-        run = tmp_path / name
-        run.mkdir()
-        metrics.to_csv(run / "metrics.csv", index=False)
-        table.to_csv(run / "islands.csv", index=False)
-        sizes.append(matplotlib.image.imread(plot_run(run)).shape)
-    assert sizes[0] == sizes[1] and sizes[0][0] > 800  # two rows of panels, both times
 
 
 def test_lineage_rows_count_descendants_and_keep_one_island():

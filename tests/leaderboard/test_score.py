@@ -9,14 +9,14 @@ import pandas as pd
 import pytest
 import torch
 
-from baselines.run import FRONT_COLUMNS
+from moiim.run.directory import FRONT_COLUMNS
 from leaderboard.score import (KEY, Scores, action_variances, best_refined_within, is_finished, merge, score_run,
                                score_runs, summarise, write_results)
 from leaderboard.sweep import DONE
 from leaderboard.states import STATES_PER_SET, generate_states, states_path
 from mining_env import ENV_IDS
 from moiim.policy import n_parameters
-from moiim.storage import save_checkpoint
+from moiim.run.storage import save_checkpoint
 
 BIAS = 0.6
 

@@ -17,10 +17,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from baselines.evolution import NSGA2Config
 from leaderboard.score import score_runs, sweep_runs
 from leaderboard.states import load_states
-from leaderboard.sweep import DONE, RunSpec, grid, is_done, moiim_learner, sweep
-from moiim.config import PRESETS, make_train_config
+from leaderboard.sweep import DONE, RunSpec, grid, is_done, sweep
+from moiim.config import PRESETS
 
 PRESET = "c1"  # the small rung: runs of a few generations take seconds
 GRID = dict(learners=["random-search", "nsga2"], presets=[PRESET], seeds=[0, 1], frames=3000)
@@ -180,11 +181,10 @@ def test_run_specs_name_the_bad_field():
     assert np.array_equal([s.seed for s in grid(["nsga2"], ["c3"], [3, 1], 10)], [3, 1])
 
 
-def test_moiim_learners_run_their_presets_and_a_run_is_named_by_its_preset():
+def test_a_run_spec_is_its_learners_config_of_the_preset_with_its_seed_and_frames():
     tuned = RunSpec("moiim-tuned", "c3", 2, 10_000).config()
     assert tuned == PRESETS["tuned-c3"].replace(seed=2, total_frames=10_000)
-    assert RunSpec("moiim-uniform", "c4", 0, 10).config() == \
-        PRESETS["paper-c4"].replace(sampling="uniform", total_frames=10)
-    assert moiim_learner(tuned.replace(seed=7, total_frames=5)) == "moiim-tuned"  # whatever its seed and budget
-    assert moiim_learner(make_train_config("paper-c1", sampling="chebyshev")) == "moiim-chebyshev"
-    assert moiim_learner(make_train_config("tuned-c3", immigrants=10)) is None  # an ablation's variant
+    assert RunSpec("moiim-uniform", "c4-wholemap", 0, 10).config() == \
+        PRESETS["paper-c4-wholemap"].replace(sampling="uniform", total_frames=10)
+    assert RunSpec("nsga2", "c1", 1, 10, checkpoint_every=3).config() == \
+        NSGA2Config(env_preset="c1", seed=1, total_frames=10, checkpoint_every=3)

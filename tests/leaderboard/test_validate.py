@@ -87,14 +87,14 @@ def refused(run, message):
 
 
 # -- what passes ------------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("kind, learner, preset, seed, total_frames", [("baseline", "random-search", "c1", 2, 6400),
-                                                                       ("moiim", "moiim", "c3", 0, 5000)])
-def test_the_runs_the_learners_write_pass(runs, kind, learner, preset, seed, total_frames):
+@pytest.mark.parametrize("kind, algorithm, preset, seed, total_frames", [
+    ("baseline", "random-search", "c1", 2, 6400), ("moiim", "moiim", "c3", 0, 5000)])
+def test_the_runs_the_learners_write_pass(runs, kind, algorithm, preset, seed, total_frames):
     stored = json.loads((runs / kind / "config.json").read_text())
     assert stored["env_version"] == ENV_VERSION  # both writers record it
     validated = validate_run(runs / kind)
     frames = int(pd.read_csv(runs / kind / "metrics.csv")["frames"].iloc[-1])
-    assert validated == ValidatedRun(path=runs / kind, learner=learner, env_preset=preset, seed=seed, frames=frames,
+    assert validated == ValidatedRun(path=runs / kind, algorithm=algorithm, env_preset=preset, seed=seed, frames=frames,
                                      total_frames=total_frames,
                                      config={k: v for k, v in stored.items() if k not in ("algorithm", "env_version")})
     if kind == "moiim":  # it ends at the end of the generation that reaches its budget, past it
@@ -141,14 +141,14 @@ def test_config_json_must_be_a_json_object(baseline, text, message):
 
 def test_an_unknown_algorithm_is_refused(baseline):
     edit_config(baseline, algorithm="ppo")
-    with refused(baseline, re.escape("config.json field 'algorithm' is 'ppo'; expected one of nsga2, spea2, moaim, "
-                                     "mrl, random-search")):
+    with refused(baseline, re.escape("config.json field 'algorithm' is 'ppo'; expected one of moiim, nsga2, spea2, "
+                                     "moaim, mrl, random-search")):
         validate_run(baseline)
 
 
 def test_an_unknown_preset_is_refused(run):
     edit_config(run, env_preset="c9")
-    with refused(run, re.escape("config.json field 'env_preset' is 'c9'; expected one of c1, c2, c3, c4")):
+    with refused(run, re.escape("config.json field 'env_preset' is 'c9'; expected one of c1, c1-wholemap, c2, ")):
         validate_run(run)
 
 
@@ -182,16 +182,22 @@ def test_the_seed_is_an_integer_at_least_0(run, seed):
     ("moiim", {"population_size": 0}, "not a valid TrainConfig (the config of moiim): TrainConfig.population_size=0"),
     ("baseline", {"batch_size": 0}, "not a valid RandomSearchRunConfig (the config of random-search): "
                                     "RandomSearchRunConfig.batch_size=0"),
-    ("baseline", {"algorithm": None}, "not a valid TrainConfig (the config of moiim): TrainConfig has no field(s)")])
+    ("baseline", {"algorithm": "moiim"}, "not a valid TrainConfig (the config of moiim): TrainConfig has no field(s)")])
 def test_bad_field_values_are_reported_by_the_learners_config(run, changes, message):
     edit_config(run, **changes)
     with refused(run, re.escape(f"config.json is {message}")):
         validate_run(run)
 
 
+def test_a_config_without_an_algorithm_is_refused(baseline):
+    edit_config(baseline, algorithm=None)
+    with refused(baseline, re.escape("config.json field 'algorithm' is None; expected one of moiim, nsga2")):
+        validate_run(baseline)
+
+
 # -- metrics.csv ------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("kind, column", [("baseline", "frames"), ("moiim", "hypervolume"),
-                                          ("baseline", "front_size")])
+                                          ("baseline", "front_size"), ("moiim", "front_size")])
 def test_a_missing_metrics_column_is_named(run, column):
     edit_csv(run, "metrics.csv", lambda table: table.drop(columns=column))
     with refused(run, re.escape(f"metrics.csv has no column(s) {column}; expected at least generation, frames")):

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from moiim.archives import EliteArchive, NoveltyArchive
-from moiim.storage import load_checkpoint, save_checkpoint
+from moiim.run.storage import load_checkpoint, save_checkpoint
 from moiim.teams import Teams
 
 

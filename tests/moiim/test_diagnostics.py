@@ -90,10 +90,11 @@ def test_slot_shares_and_team_origins_count_slots_by_where_their_policy_came_fro
 
 def test_a_run_writes_its_island_diagnostics_and_best_teams(tmp_path, capsys):
     from tests.moiim.test_train import FRAMES_PER_GENERATION, tiny_config
-    from moiim.train import train
+    from moiim.run.loop import train
+    from moiim.train import MOIIM
 
     config = tiny_config(total_frames=9 * FRAMES_PER_GENERATION, shared_class_policy=True, init_scale=10.0)
-    metrics = train(config, tmp_path, progress=False)
+    metrics = train(MOIIM, config, tmp_path, progress=False)
     islands = pd.read_csv(tmp_path / "islands.csv")
     assert tuple(islands.columns) == ISLAND_COLUMNS
     periods = islands["generation"].unique()

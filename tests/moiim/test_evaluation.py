@@ -2,7 +2,7 @@ import numpy as np
 import torch
 
 from mining_env.config import layout_for_seed
-from moiim.config import make_train_config
+from moiim.config import preset_config
 from moiim.evaluation import TeamEvaluator
 from moiim.policy import random_vectors
 
@@ -11,7 +11,7 @@ def test_batches_evaluated_together_get_what_each_gets_alone_bit_for_bit():
     """Actors repeat within and across the batches (as a shared class policy and the ES teams' unchanged slots
     do), so that an actor's rows are grouped into one product (moiim.policy.GroupedPolicyStack) in a batch but
     never across batches."""
-    env = make_train_config("paper-c1").env_config().replace(max_steps=12)
+    env = preset_config("paper-c1").env_config().replace(max_steps=12)
     layout = layout_for_seed(env)
     evaluator = TeamEvaluator(env, layout)
     rng, generator = np.random.default_rng(0), torch.Generator().manual_seed(0)

@@ -16,8 +16,10 @@ import torch
 from moiim.autoencoder import AutoencoderConfig
 from moiim.ddpg import DDPGConfig
 from moiim.novelty_es import ESConfig
-from moiim.storage import load_checkpoint, write_json_atomic
-from moiim.train import train
+from moiim.run.directory import config_json
+from moiim.run.loop import train
+from moiim.run.storage import load_checkpoint, write_json_atomic
+from moiim.train import MOIIM
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = dict(population_size=4, n_elites=1, migration_period=2, buffer_capacity=64, ae_train_steps=5,
@@ -37,22 +39,22 @@ def comparable(metrics: pd.DataFrame) -> pd.DataFrame:
 
 
 def test_same_seed_same_run_bit_for_bit(tmp_path):
-    a = train(tiny_config(total_frames=5 * FRAMES_PER_GENERATION), tmp_path / "a", progress=False)
-    b = train(tiny_config(total_frames=5 * FRAMES_PER_GENERATION), tmp_path / "b", progress=False)
+    a = train(MOIIM, tiny_config(total_frames=5 * FRAMES_PER_GENERATION), tmp_path / "a", progress=False)
+    b = train(MOIIM, tiny_config(total_frames=5 * FRAMES_PER_GENERATION), tmp_path / "b", progress=False)
     pd.testing.assert_frame_equal(comparable(a), comparable(b))
-    pa, pb = (load_checkpoint(tmp_path / name / "checkpoint.pt") for name in "ab")
+    pa, pb = (load_checkpoint(tmp_path / name / "checkpoint.pt")["learner"] for name in "ab")
     assert torch.equal(pa["registry"]["storage"], pb["registry"]["storage"])
     assert (tmp_path / "a" / "lineage.csv").read_bytes() == (tmp_path / "b" / "lineage.csv").read_bytes()
-    c = train(tiny_config(total_frames=5 * FRAMES_PER_GENERATION, seed=1), tmp_path / "c", progress=False)
+    c = train(MOIIM, tiny_config(total_frames=5 * FRAMES_PER_GENERATION, seed=1), tmp_path / "c", progress=False)
     assert not torch.equal(pa["registry"]["storage"][:10],
-                           load_checkpoint(tmp_path / "c" / "checkpoint.pt")["registry"]["storage"][:10])
+                           load_checkpoint(tmp_path / "c" / "checkpoint.pt")["learner"]["registry"]["storage"][:10])
     assert len(c) == len(a)
 
 
 def test_progress_bonus_changes_the_mainlands_selection_only(tmp_path):
-    plain = train(tiny_config(total_frames=5 * FRAMES_PER_GENERATION, init_scale=10.0), tmp_path / "a",
+    plain = train(MOIIM, tiny_config(total_frames=5 * FRAMES_PER_GENERATION, init_scale=10.0), tmp_path / "a",
                   progress=False)
-    shaped = train(tiny_config(total_frames=5 * FRAMES_PER_GENERATION, init_scale=10.0, progress_bonus=0.01),
+    shaped = train(MOIIM, tiny_config(total_frames=5 * FRAMES_PER_GENERATION, init_scale=10.0, progress_bonus=0.01),
                    tmp_path / "b", progress=False)
     first_play = ["frames", "best_refined_fraction", "mean_refined_fraction", "hypervolume"]
     pd.testing.assert_frame_equal(plain[first_play].iloc[:1], shaped[first_play].iloc[:1])  # same first teams
@@ -61,8 +63,6 @@ def test_progress_bonus_changes_the_mainlands_selection_only(tmp_path):
 
 
 def test_immigrants_are_fresh_random_teams_at_the_end_of_every_generation():
-    from moiim.train import MOIIM
-
     run = MOIIM(tiny_config(immigrants=2))
     run.start()
     for _ in range(3):
@@ -78,8 +78,6 @@ def test_immigrants_are_fresh_random_teams_at_the_end_of_every_generation():
 
 
 def test_a_preset_composition_holds_in_every_team_through_migrations_and_immigrants():
-    from moiim.train import MOIIM
-
     config = tiny_config(immigrants=1, composition="preset")
     run = MOIIM(config)
     run.start()
@@ -100,7 +98,7 @@ def test_a_preset_composition_holds_in_every_team_through_migrations_and_immigra
 
 
 def test_frames_count_every_environment_step(tmp_path):
-    metrics = train(tiny_config(total_frames=4 * FRAMES_PER_GENERATION), tmp_path, progress=False)
+    metrics = train(MOIIM, tiny_config(total_frames=4 * FRAMES_PER_GENERATION), tmp_path, progress=False)
     frames = metrics["frames"].to_numpy()
     # Generation 0 is one mainland generation; then each generation adds the mainland and the ES rollouts, and
     # every second one (a migration) also two describing episodes per island.
@@ -112,7 +110,7 @@ def test_frames_count_every_environment_step(tmp_path):
 
 
 def test_run_directory_holds_every_output(tmp_path):
-    train(tiny_config(total_frames=3 * FRAMES_PER_GENERATION), tmp_path, progress=False)
+    train(MOIIM, tiny_config(total_frames=3 * FRAMES_PER_GENERATION), tmp_path, progress=False)
     for name in ("config.json", "metrics.csv", "pareto_front.csv", "pareto_teams.pt", "lineage.csv",
                  "checkpoint.pt", "training.png"):
         assert (tmp_path / name).stat().st_size > 0, name
@@ -125,15 +123,15 @@ def test_run_directory_holds_every_output(tmp_path):
 
 
 def test_refuses_to_overwrite_or_resume_another_config(tmp_path):
-    train(tiny_config(total_frames=2 * FRAMES_PER_GENERATION), tmp_path, progress=False)
+    train(MOIIM, tiny_config(total_frames=2 * FRAMES_PER_GENERATION), tmp_path, progress=False)
     with pytest.raises(FileExistsError):
-        train(tiny_config(total_frames=2 * FRAMES_PER_GENERATION), tmp_path, progress=False)
+        train(MOIIM, tiny_config(total_frames=2 * FRAMES_PER_GENERATION), tmp_path, progress=False)
     with pytest.raises(ValueError, match="another config"):
-        train(tiny_config(total_frames=2 * FRAMES_PER_GENERATION, seed=5), tmp_path, resume=True, progress=False)
-    longer = train(tiny_config(total_frames=4 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
+        train(MOIIM, tiny_config(total_frames=2 * FRAMES_PER_GENERATION, seed=5), tmp_path, resume=True, progress=False)
+    longer = train(MOIIM, tiny_config(total_frames=4 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
     assert longer["frames"].iloc[-1] >= 4 * FRAMES_PER_GENERATION  # a finished run is extended
     (tmp_path / "pareto_front.csv").unlink()  # as if killed after the last checkpoint, before the final outputs
-    train(tiny_config(total_frames=4 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
+    train(MOIIM, tiny_config(total_frames=4 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
     assert len(pd.read_csv(tmp_path / "pareto_front.csv")) >= 1
 
 
@@ -143,7 +141,7 @@ CLI_ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 def kill_after_rows(config, out: Path, rows: int, *flags: str) -> list[str]:
     """Start ``python -m moiim train --resume`` on ``config`` in ``out``, SIGKILL it once ``metrics.csv`` has
     ``rows`` rows; returns the command, to resume it with."""
-    write_json_atomic(out / "config.json", config.to_dict())
+    write_json_atomic(out / "config.json", config_json("moiim", config))
     command = [sys.executable, "-m", "moiim", "train", "--out", str(out), "--resume", "--quiet", *flags]
     process = subprocess.Popen(command, env=CLI_ENV, cwd=ROOT)
     deadline = time.monotonic() + 120
@@ -159,7 +157,7 @@ def kill_after_rows(config, out: Path, rows: int, *flags: str) -> list[str]:
 
 def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path):
     config = tiny_config(total_frames=30 * FRAMES_PER_GENERATION)
-    reference = train(config, tmp_path / "reference", progress=False)
+    reference = train(MOIIM, config, tmp_path / "reference", progress=False)
 
     killed = tmp_path / "killed"
     command = kill_after_rows(config, killed, 4)
@@ -173,15 +171,15 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path):
 
 
 def test_resume_refuses_a_checkpoint_of_another_format(tmp_path):
-    from moiim.storage import save_checkpoint
+    from moiim.run.storage import save_checkpoint
 
     config = tiny_config(total_frames=2 * FRAMES_PER_GENERATION)
-    train(config, tmp_path, progress=False)
+    train(MOIIM, config, tmp_path, progress=False)
     state = load_checkpoint(tmp_path / "checkpoint.pt")
-    del state["format"]  # as written before formats were numbered
+    state["format"] = 4  # as written before the run layer held MOI-IM's state under "learner"
     save_checkpoint(tmp_path / "checkpoint.pt", state)
-    with pytest.raises(ValueError, match="checkpoint format 1"):
-        train(config.replace(total_frames=3 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
+    with pytest.raises(ValueError, match="checkpoint format 4, this version of moiim reads format 5"):
+        train(MOIIM, config.replace(total_frames=3 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
 
 
 def test_a_checkpoint_is_written_once_its_wall_time_period_has_passed(tmp_path):
@@ -196,27 +194,27 @@ def test_a_checkpoint_is_written_once_its_wall_time_period_has_passed(tmp_path):
 def test_resume_says_where_it_starts_from(tmp_path, caplog):
     config = tiny_config(total_frames=2 * FRAMES_PER_GENERATION)
     with caplog.at_level("INFO", logger="moiim"):
-        train(config, tmp_path, resume=True, progress=False)
+        train(MOIIM, config, tmp_path, resume=True, progress=False)
     assert "no checkpoint" in caplog.text and "afresh" in caplog.text
     stored = load_checkpoint(tmp_path / "checkpoint.pt")
     caplog.clear()
     with caplog.at_level("INFO", logger="moiim"):
-        train(config.replace(total_frames=3 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
+        train(MOIIM, config.replace(total_frames=3 * FRAMES_PER_GENERATION), tmp_path, resume=True, progress=False)
     assert f"from its checkpoint at generation {stored['generation']}, {stored['frames']} frames" in caplog.text
 
 
 def test_resume_may_change_how_often_a_run_checkpoints(tmp_path):
     config = tiny_config(total_frames=2 * FRAMES_PER_GENERATION)
-    train(config, tmp_path, progress=False)
+    train(MOIIM, config, tmp_path, progress=False)
     changed = config.replace(total_frames=3 * FRAMES_PER_GENERATION, checkpoint_every=7, checkpoint_minutes=0.5)
-    train(changed, tmp_path, resume=True, progress=False)
+    train(MOIIM, changed, tmp_path, resume=True, progress=False)
     assert load_checkpoint(tmp_path / "checkpoint.pt")["config"]["checkpoint_every"] == 7
 
 
 def test_cli_sets_the_checkpoint_period_and_says_a_run_ends_at_a_whole_generation(tmp_path, capsys):
     from moiim.__main__ import main
 
-    write_json_atomic(tmp_path / "config.json", tiny_config().to_dict())
+    write_json_atomic(tmp_path / "config.json", config_json("moiim", tiny_config()))
     assert main(["train", "--out", str(tmp_path), "--resume", "--frames", "500", "--checkpoint-every", "3",
                  "--checkpoint-minutes", "0", "--quiet"]) == 0
     stored = load_checkpoint(tmp_path / "checkpoint.pt")["config"]
@@ -228,20 +226,21 @@ def test_cli_sets_the_checkpoint_period_and_says_a_run_ends_at_a_whole_generatio
     assert stop.value.code == 2 and "checkpoint_minutes" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["train", "--help"])
-    assert "it may run up to one generation past" in " ".join(capsys.readouterr().out.split())
+    assert "a run ends at the end of the generation that reaches them" in " ".join(capsys.readouterr().out.split())
 
 
 def test_cli_resume_refuses_flags_that_contradict_the_stored_config(tmp_path, capsys):
     from moiim.__main__ import main
 
-    write_json_atomic(tmp_path / "config.json", tiny_config(seed=2).to_dict())
+    write_json_atomic(tmp_path / "config.json", config_json("moiim", tiny_config(seed=2)))
     with pytest.raises(SystemExit) as stop:
         main(["train", "--out", str(tmp_path), "--resume", "--seed", "3"])
     assert stop.value.code == 2 and "--seed" in capsys.readouterr().err
 
 
 def test_cli_env_overrides_are_parsed_validated_and_kept_on_resume(tmp_path, capsys):
-    from moiim.__main__ import parse_env_override, main
+    from moiim.__main__ import main
+    from moiim.run.cli import parse_env_override
 
     assert parse_env_override("presence_only=true") == ("presence_only", True)
     assert parse_env_override("work_threshold=0.5") == ("work_threshold", 0.5)
@@ -251,13 +250,14 @@ def test_cli_env_overrides_are_parsed_validated_and_kept_on_resume(tmp_path, cap
             main(["train", "--out", str(tmp_path / "new"), *bad])
         assert stop.value.code == 2 and words in capsys.readouterr().err
     write_json_atomic(tmp_path / "config.json",
-                      tiny_config(env_overrides=(("presence_only", True),)).to_dict())
+                      config_json("moiim", tiny_config(env_overrides=(("presence_only", True),))))
     with pytest.raises(SystemExit) as stop:
         main(["train", "--out", str(tmp_path), "--resume", "--env", "presence_only=false"])
     assert stop.value.code == 2 and "--env" in capsys.readouterr().err
     # the same overrides, written as JSON (a list for a tuple field), are not a conflict
     same = tmp_path / "same"
-    write_json_atomic(same / "config.json", tiny_config(env_overrides=(("composition", (6, 5, 5)),)).to_dict())
+    composition = tiny_config(env_overrides=(("composition", (6, 5, 5)),))
+    write_json_atomic(same / "config.json", config_json("moiim", composition))
     assert main(["train", "--out", str(same), "--resume", "--env", "composition=[6,5,5]", "--frames", "200",
                  "--quiet"]) == 0
 
@@ -266,7 +266,7 @@ def test_cli_set_overrides_a_config_field_refuses_the_others_and_is_kept_on_resu
     from moiim.__main__ import main
     from moiim.train import load_config
 
-    for bad, words in ((["--set", "no_such_field=1"], "not a field of TrainConfig; allowed: population_size"),
+    for bad, words in ((["--set", "no_such_field=1"], "TrainConfig has no such field; fields: population_size"),
                        (["--set", "seed=3"], "--set seed: use --seed"),
                        (["--set", "es=3"], "a nested config (ESConfig)"),
                        (["--set", "progress_bonus=-1"], "progress_bonus=-1 is invalid"),
@@ -297,8 +297,6 @@ def _assert_shared(teams):
 
 
 def test_shared_class_policies_stay_shared_through_generations_migrations_and_the_islands(tmp_path):
-    from moiim.train import MOIIM
-
     config = tiny_config(shared_class_policy=True, crossover="team")
     run = MOIIM(config)
     run.start()
@@ -316,9 +314,9 @@ def test_shared_class_policies_stay_shared_through_generations_migrations_and_th
             assert (classes[slots] == island.cls).all() and len(slots) == (classes == island.cls).sum()
     assert not run.registry.lineage()["origin"].str.startswith("crossover").any()  # team crossover splices nothing
     # and a stopped shared run resumes exactly
-    whole = train(config.replace(total_frames=6 * FRAMES_PER_GENERATION), tmp_path / "whole", progress=False)
-    train(config.replace(total_frames=6 * FRAMES_PER_GENERATION), tmp_path / "cut", progress=False,
+    whole = train(MOIIM, config.replace(total_frames=6 * FRAMES_PER_GENERATION), tmp_path / "whole", progress=False)
+    train(MOIIM, config.replace(total_frames=6 * FRAMES_PER_GENERATION), tmp_path / "cut", progress=False,
           max_generations=3)
-    resumed = train(config.replace(total_frames=6 * FRAMES_PER_GENERATION), tmp_path / "cut", resume=True,
+    resumed = train(MOIIM, config.replace(total_frames=6 * FRAMES_PER_GENERATION), tmp_path / "cut", resume=True,
                     progress=False)
     pd.testing.assert_frame_equal(comparable(whole), comparable(resumed))

@@ -1,6 +1,6 @@
 import pytest
 
-from moiim.config import PRESETS, TrainConfig, make_train_config
+from moiim.config import PRESETS, TrainConfig, preset_config
 
 
 def test_presets_hold_the_papers_values():
@@ -29,7 +29,7 @@ def test_every_rung_has_a_paper_a_shared_and_a_tuned_preset_that_differ_in_their
 
 
 def test_learner_fields_leave_out_how_a_run_is_run_and_keep_what_it_learns():
-    base = make_train_config("tuned-c3")
+    base = preset_config("tuned-c3")
     run = base.replace(seed=4, device="cuda", total_frames=10, checkpoint_every=3, checkpoint_minutes=1.0)
     assert run.learner_fields() == base.learner_fields()
     assert "seed" not in base.learner_fields() and base.learner_fields()["ddpg"]["action_l2"] == 1.0
@@ -44,7 +44,7 @@ def test_round_trip_through_json_keeps_tuple_overrides_equal():
 
 
 def test_round_trip_through_a_dict():
-    cfg = make_train_config("paper-c3", seed=4, env_overrides=(("presence_only", True),))
+    cfg = preset_config("paper-c3", seed=4, env_overrides=(("presence_only", True),))
     again = TrainConfig.from_dict(cfg.to_dict())
     assert again == cfg and again.env_config().presence_only and again.env_config().layout_seed == 4
 

@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 import torch
 
-from moiim.storage import load_checkpoint, save_checkpoint, write_bytes_atomic, write_csv_atomic
+from moiim.run.storage import load_checkpoint, save_checkpoint, write_bytes_atomic, write_csv_atomic
 
 
 def test_checkpoint_round_trip(tmp_path):
