@@ -19,7 +19,7 @@ demo: $(STAMP)
 	$(PY) -m moiim train --preset demo --seed 0 --out runs/demo/moiim --resume
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2
+	$(PY) -m pytest -q -n 2 --dist loadgroup
 
 bench: $(STAMP)
 	$(PY) benchmarks/reference_env.py

@@ -1,4 +1,4 @@
-"""Where agents or policies go under softmax weights over islands or mainlands (MO-AIM, MRL; SPEC 4.2, 4.3).
+"""Where agents or policies go under softmax weights over islands or mainlands (MO-AIM, MRL; spec 4.2, 4.3).
 
 The weights and their update are MOI-IM's (``moiim.composition``: alg. 2, line 12, ``softmax`` and
 ``update_weights``), over any number of options instead of the three classes:

@@ -1,10 +1,10 @@
-"""MO-AIM's behaviour space (SPEC 4.2): descriptors from island rollouts, a PCA fitted to them, and an unstructured
+"""MO-AIM's behaviour space (spec 4.2): descriptors from island rollouts, a PCA fitted to them, and an unstructured
 archive in the PCA space where the higher-utility actor wins where two overlap.
 
 * :func:`island_layout`: the run's layout with only one class's agents (their starts and observation radii): the
   island of that class, "a team of that class's agents alone, all playing it".
 * :func:`describe`: each actor plays one episode on its island, every agent of the class playing it
-  (deterministic, the SPEC 2 actor), all actors in one engine batch. Its descriptor is, per step, the distance
+  (deterministic, the spec 2 actor), all actors in one engine batch. Its descriptor is, per step, the distance
   from an agent to its closest other agent and to the closest unrefined ore (ore centre), averaged over the
   team's agents, over the ``T`` steps of the episode: ``2 T`` numbers, divided by the map size [A]. Its utility
   is the class utility (eq. 9) summed over the episode, averaged over the agents: the archive's quality.

@@ -1,4 +1,4 @@
-"""NSGA-II and SPEA2 over whole teams (SPEC 4.1): pymoo's algorithms, ask and tell, on the batched engine.
+"""NSGA-II and SPEA2 over whole teams (spec 4.1): pymoo's algorithms, ask and tell, on the batched engine.
 
 The genome is a team: the concatenated flat vectors (``moiim.policy``) of its ``S`` actors, slot by slot, so a
 ``c3`` genome has ``16 * D`` real variables (``D = moiim.policy.n_parameters()``, 157,744 in all), bounded by
@@ -28,7 +28,7 @@ share them. Every run here builds fresh operators.
 
 Metrics (``metrics.csv``): every row is over the population after the generation's survival, i.e. what the
 algorithm keeps of every team it has seen; for NSGA-II its ``population_size`` best by rank and crowding, for
-SPEA2 its archive. The hypervolume is that population's, the "front found so far" of SPEC 4.0.
+SPEA2 its archive. The hypervolume is that population's, the "front found so far" of spec 4.0.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def draw_composition(mu, team_size: int, rng: np.random.Generator) -> np.ndarray
 
 @dataclass(frozen=True)
 class EvolutionConfig(RunConfig):
-    """A run of NSGA-II or SPEA2 over whole teams (SPEC 4.1). Two runs with equal configs write equal files."""
+    """A run of NSGA-II or SPEA2 over whole teams (spec 4.1). Two runs with equal configs write equal files."""
 
     population_size: int = 20
     """Teams in the population, and offspring per generation. [A: MOI-IM's mainland size; the paper gives none]"""
@@ -115,13 +115,13 @@ class EvolutionConfig(RunConfig):
 
 @dataclass(frozen=True)
 class NSGA2Config(EvolutionConfig):
-    """NSGA-II over whole teams: pymoo's ``NSGA2`` with its default operators (SPEC 4.1)."""
+    """NSGA-II over whole teams: pymoo's ``NSGA2`` with its default operators (spec 4.1)."""
 
 
 @dataclass(frozen=True)
 class SPEA2Config(EvolutionConfig):
     """SPEA2 over whole teams: pymoo's ``SPEA2`` with its default operators and a fresh ``SPEA2Survival``
-    (normalised, pymoo's default) per run (SPEC 4.1)."""
+    (normalised, pymoo's default) per run (spec 4.1)."""
 
 
 _INDIVIDUAL_VALUES = ("phi", "phi_normalised", "refined_fraction")

@@ -4,7 +4,7 @@
     python -m baselines.ladder --rungs c1 --seeds 0 --frames 2e4 --ceiling-layouts 2 --out /tmp/ladder.csv
 
 The rungs are presets of :data:`mining_env.config.PRESETS` that differ only in coupling, team and ore counts
-(SPEC 1.7a): ``c1`` and ``c2`` below the paper's ``c3`` and ``c4``. Per rung and layout seed (the layouts the
+(spec 1.7a): ``c1`` and ``c2`` below the paper's ``c3`` and ``c4``. Per rung and layout seed (the layouts the
 learners train on, ``layout_seed = seed``):
 
 * ``planner`` -- :mod:`baselines.planner`, the ceiling; also its mean over ``--ceiling-layouts`` layouts;

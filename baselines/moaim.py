@@ -1,4 +1,4 @@
-"""MO-AIM (Dixit & Tumer, GECCO 2023; SPEC 4.2): islands that improve actors by PPO on the class utility, a PCA
+"""MO-AIM (Dixit & Tumer, GECCO 2023; spec 4.2): islands that improve actors by PPO on the class utility, a PCA
 behaviour archive per island, three NSGA-II mainlands, a softmax per island over the mainlands, and migration.
 
 One generation (one ``metrics.csv`` row):
@@ -79,7 +79,7 @@ class MOAIMConfig(MainlandSettings, PolicyGradientConfig):
     init_scale: float = 1.0
     """Factor on the initial actors' weights (``moiim.policy.random_vectors``; 1: the actor's own init). [A]"""
     island_population: int = 10
-    """Random actors each island starts with. [A: SPEC 4.2]"""
+    """Random actors each island starts with. [A: spec 4.2]"""
     island_iterations: int = 1
     """Island iterations (draw, perturb, PPO, describe) per island per generation. [A]"""
     ppo_rollouts: int = 1

@@ -1,4 +1,4 @@
-"""MRL, Malthusian reinforcement learning (Leibo et al. 2019; SPEC 4.3): three islands, one policy per class on each,
+"""MRL, Malthusian reinforcement learning (Leibo et al. 2019; spec 4.3): three islands, one policy per class on each,
 per-class softmax weights over the islands, and PPO on a mix of team fitness and class utility.
 
 The agents: each class ``c`` is a species of ``3 n_c`` agents (``n_c`` its count in the preset's composition, times
@@ -10,13 +10,13 @@ environment"; the paper gives no reason for them to differ].
 One ecological step (one ``metrics.csv`` row):
 
 1. Every agent of class ``c`` picks an island from ``mu_c = softmax(w_c)`` (``baselines.allocation.allocate``).
-   An island where no agent of a class landed gets one agent of it anyway, at that class's first start [A: SPEC
+   An island where no agent of a class landed gets one agent of it anyway, at that class's first start [A: spec
    4.3's "a minimum of one agent per class"], so that every policy plays and is scored on every island.
 2. Each island plays ``rollout_episodes`` episodes with the agents that landed on it, every class-``c`` agent
    playing the island's class-``c`` policy (sampled from its Gaussian). Each agent's reward per step is
    ``fitness_weight * (d Phi_norm . objective_weights) + utility_weight * u`` (``d Phi_norm`` the step's change of
    the team's normalised fitness, so that it sums to ``Phi_norm . objective_weights`` over the episode; ``u`` the
-   agent's class utility, eq. 9) [A: SPEC 4.3's ``0.5 (Phi_norm . (0.5, 0.5)) + 0.5 u``].
+   agent's class utility, eq. 9) [A: spec 4.3's ``0.5 (Phi_norm . (0.5, 0.5)) + 0.5 u``].
 3. Each island's three policies learn by SB3's PPO update (``PPO.train``) from their own agents' transitions of
    that rollout, each in its own ``RolloutBuffer`` (SB3's GAE, with SB3's bootstrap of the value at the time
    limit). The rollout itself is this module's loop over the island's ``AgentVecEnv`` (``baselines.
@@ -66,16 +66,16 @@ from moiim.validation import check, is_int
 
 @dataclass(frozen=True)
 class MRLConfig(PolicyGradientConfig):
-    """An MRL run (SPEC 4.3). Two runs with equal configs write equal files."""
+    """An MRL run (spec 4.3). Two runs with equal configs write equal files."""
 
     n_islands: int = 3
     """Islands, each an instance of the environment (the paper: three)."""
     fitness_weight: float = 0.5
-    """Weight of the team's normalised fitness in the reward. [A: SPEC 4.3]"""
+    """Weight of the team's normalised fitness in the reward. [A: spec 4.3]"""
     utility_weight: float = 0.5
-    """Weight of the agent's class utility in the reward. [A: SPEC 4.3]"""
+    """Weight of the agent's class utility in the reward. [A: spec 4.3]"""
     objective_weights: tuple[float, float] = (0.5, 0.5)
-    """How the normalised fitness is scalarised: ``Phi_norm . objective_weights``. [A: SPEC 4.3]"""
+    """How the normalised fitness is scalarised: ``Phi_norm . objective_weights``. [A: spec 4.3]"""
     init_scale: float = 1.0
     """Factor on the initial actors' weights (``moiim.policy.random_vectors``; 1: the actor's own init). [A]"""
     mu_learning_rate: float = 1e-5

@@ -1,4 +1,4 @@
-"""The ceiling of a task: a centralised, fully informed convoy planner (SPEC 4.4, ``/work/shared/notes/planner.md``).
+"""The ceiling of a task: a centralised, fully informed convoy planner (spec 4.4).
 
 The planner knows the layout and plans every agent's actions in advance; the plan is then replayed in the real
 rules (:class:`~mining_env.engine.BatchedMiningEngine`, float64), so the refined fraction it reports is what the

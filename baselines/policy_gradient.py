@@ -1,9 +1,9 @@
-"""stable-baselines3's PPO on the batched engine, with the SPEC 2 actor as its policy (MO-AIM's and MRL's islands).
+"""stable-baselines3's PPO on the batched engine, with the spec 2 actor as its policy (MO-AIM's and MRL's islands).
 
 The policy (:class:`ActorPolicy`) is SB3's ``ActorCriticPolicy`` with ``net_arch=dict(pi=[64, 64, 64],
 vf=[64, 64, 64])`` and ``activation_fn=nn.ReLU``, and one change: the Gaussian's mean is
 ``tanh(action_net(latent_pi))``. Its actor, ``mlp_extractor.policy_net`` (``20 -> 64 -> 64 -> 64``, ReLU after each
-layer) then ``action_net`` (``64 -> 3``) then tanh, is exactly ``moiim.policy.Actor`` (SPEC 2): the deterministic
+layer) then ``action_net`` (``64 -> 3``) then tanh, is exactly ``moiim.policy.Actor`` (spec 2): the deterministic
 action (``predict(obs, deterministic=True)``) is the actor's output, and the actor's weights are a
 ``moiim.policy`` flat vector both ways (:func:`actor_vector`, :func:`load_actor_vector`), so that a policy that
 PPO improved plays on the mainland's engine as it is. Why not SB3's own options: ``squash_output=True`` is only
@@ -12,7 +12,7 @@ the mean keeps SB3's plain ``DiagGaussianDistribution`` and its learnt, state-in
 (``log_std_init`` sets it; a sample is ``tanh(mean) + std * eps``, clipped to ``[-1, 1]`` by SB3 before the env
 step, as it does for every Box action). The value network is SB3's, separate from the actor.
 
-:class:`AgentVecEnv` is the SB3 ``VecEnv`` of SPEC 4.2: ``B`` episodes on one ``BatchedMiningEngine``, one
+:class:`AgentVecEnv` is the SB3 ``VecEnv`` of spec 4.2: ``B`` episodes on one ``BatchedMiningEngine``, one
 sub-environment per agent slot that learns (all agents of the island's class, in every episode), so that
 ``B * slots`` transitions come out of one tensor step. Rewards come from a function of the step (the class
 utility for MO-AIM; MRL's mixed reward). All episodes end together at ``max_steps``: SB3 then gets
@@ -54,11 +54,11 @@ from moiim.validation import check, is_int
 # -- the policy ---------------------------------------------------------------------------------------------------
 POLICY_KWARGS: dict[str, Any] = {"net_arch": {"pi": list(HIDDEN_SIZES), "vf": list(HIDDEN_SIZES)},
                                  "activation_fn": nn.ReLU}
-"""``policy_kwargs`` that make SB3's actor the SPEC 2 actor (with :class:`ActorPolicy`)."""
+"""``policy_kwargs`` that make SB3's actor the spec 2 actor (with :class:`ActorPolicy`)."""
 
 
 class ActorPolicy(ActorCriticPolicy):
-    """SB3's actor-critic with the Gaussian's mean ``tanh(action_net(latent_pi))``: the SPEC 2 actor plus noise."""
+    """SB3's actor-critic with the Gaussian's mean ``tanh(action_net(latent_pi))``: the spec 2 actor plus noise."""
 
     def _get_action_dist_from_latent(self, latent_pi: torch.Tensor):
         if not isinstance(self.action_dist, DiagGaussianDistribution):
@@ -81,7 +81,7 @@ def load_actor_vector(policy: ActorCriticPolicy, vector: torch.Tensor) -> None:
     """Set the SB3 policy's actor to the ``moiim.policy`` flat ``vector`` (the value network is not touched)."""
     vector = torch.as_tensor(vector)
     if vector.shape != (n_parameters(),):
-        raise ValueError(f"vector has shape {tuple(vector.shape)}; expected ({n_parameters()},), a SPEC 2 actor")
+        raise ValueError(f"vector has shape {tuple(vector.shape)}; expected ({n_parameters()},), a spec 2 actor")
     with torch.no_grad():
         nn.utils.vector_to_parameters(vector.detach().to(policy.log_std.dtype).clone(), _actor_parameters(policy))
 

@@ -1,4 +1,4 @@
-"""The floor any learner must beat: random search over fresh random teams (SPEC 4.4).
+"""The floor any learner must beat: random search over fresh random teams (spec 4.4).
 
 Batches of teams with the layout's composition, each agent a freshly initialised actor
 (:func:`moiim.policy.random_vectors`, the actor's own init times ``init_scale``), play one episode each on the

@@ -1,4 +1,4 @@
-"""What local sensing gives without learning: a scripted greedy-reactive policy on the 20 sensors (SPEC 4.4).
+"""What local sensing gives without learning: a scripted greedy-reactive policy on the 20 sensors (spec 4.4).
 
 Every agent reads only its own observation (and knows its class, which is fixed per slot). In order of priority:
 

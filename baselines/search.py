@@ -1,7 +1,7 @@
-"""``python -m baselines train random-search``: :mod:`baselines.random_search` (SPEC 4.4) as a resumable run.
+"""``python -m baselines train random-search``: :mod:`baselines.random_search` (spec 4.4) as a resumable run.
 
 ``baselines.random_search.random_search`` plays a whole budget in one call and returns its curve. A run of the
-protocol (SPEC 4.0) needs a metrics row per batch, checkpoints and ``--resume``, so this adapter plays the same
+protocol (spec 4.0) needs a metrics row per batch, checkpoints and ``--resume``, so this adapter plays the same
 search one batch per generation: the same ``torch.Generator`` seeded by ``seed``, the same draws in the same
 order (``random_vectors(batch * S, ...)`` per batch of ``batch_size`` teams, one actor per agent; or one per
 class and team with ``shared_class_policy``), the last batch cut to the teams that fit, so that a run uses
@@ -38,7 +38,7 @@ from moiim.validation import check, is_int
 
 @dataclass(frozen=True)
 class RandomSearchRunConfig(RunConfig):
-    """A random-search run (SPEC 4.4): fresh random teams, the best so far against frames."""
+    """A random-search run (spec 4.4): fresh random teams, the best so far against frames."""
 
     batch_size: int = 64
     """Teams per batch: one engine call and one row of ``metrics.csv``. [A]"""

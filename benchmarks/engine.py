@@ -1,6 +1,6 @@
 """Env steps per second: the pymunk reference env vs the batched engine, with per-agent policies.
 
-    python benchmarks/engine.py                 # the table of issue 3, on one CPU thread
+    python benchmarks/engine.py                 # the README's speed table, on one CPU thread
     python benchmarks/engine.py --device cuda --batch-sizes 1 8 64 256 1024 4096
 
 One env step is one step of one team of 16 agents (preset c3, 50-step episodes, a different layout per

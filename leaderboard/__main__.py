@@ -1,4 +1,4 @@
-"""Command line of the harness (SPEC 6): ``python -m leaderboard {sweep,score,figures,build,submit}``.
+"""Command line of the harness (spec 6): ``python -m leaderboard {sweep,score,figures,build,submit}``.
 
     python -m leaderboard sweep --presets c3 --seeds 0 1 2 3 4 --frames 1.5e6 --workers 2   # runs/sweep/...
     python -m leaderboard sweep ... --ray auto                  # the same grid as Ray tasks on a cluster

@@ -3,7 +3,7 @@
 The input is what ``python -m leaderboard score`` stores in ``leaderboard/results/``:
 
 - ``summary.csv``, one row per (preset, learner, metric): ``preset, learner, kind, n_seeds, metric, mean, low,
-  high``, where ``kind`` is ``learner`` or ``reference`` (SPEC 4.4: the planner is the ceiling, greedy-reactive
+  high``, where ``kind`` is ``learner`` or ``reference`` (spec 4.4: the planner is the ceiling, greedy-reactive
   what local sensing gives without learning; random search is scored as a learner, the floor) and
   ``low, high`` the bootstrap 95 % interval over seeds (empty where there is none, e.g. a budget a run did not
   reach, or a reference row that has only ``best_refined_end``);
@@ -56,7 +56,7 @@ BUDGET_COLUMNS = REFINED_COLUMNS[:-1]
 """The fixed frame budgets of the refined fraction, smallest first (``best_refined_end`` is the last column)."""
 
 ROLES = {"planner": "ceiling", "greedy-reactive": "no learning", "random-search": "floor"}
-"""What the reference rows (and random search) stand for, shown beside their name (SPEC 4.4)."""
+"""What the reference rows (and random search) stand for, shown beside their name (spec 4.4)."""
 
 
 # Formats of a value ``x`` of a cell whose mean is ``mean`` (an interval is written with the mean's decimals).
@@ -586,7 +586,7 @@ def build(results_dir: str | os.PathLike = "leaderboard/results", markdown: str 
 RANGE_COLUMNS = (("best_refined_0.5M", "refined at 0.5 M (%)"), ("best_refined_1.5M", "refined at 1.5 M (%)"),
                  ("best_refined_end", "refined at the end (%)"), ("hypervolume", "hypervolume"),
                  ("cardinality", "front size"))
-"""The README's table (issue 11): these columns of ``runs.csv``, mean and range over seeds."""
+"""The README's table: these columns of ``runs.csv``, mean and range over seeds."""
 README_BLOCK = re.compile(r"(<!-- leaderboard (?P<preset>[\w-]+): written by `python -m leaderboard build "
                           r"--readme README.md` -->\n)(?P<body>.*?)(<!-- /leaderboard (?P=preset) -->)", re.S)
 """A block of a README that ``--readme`` rewrites with :func:`range_table` of its preset."""

@@ -32,7 +32,7 @@ def expected_utility(points: np.ndarray, n_weights: int = 101) -> float:
 
 
 def expected_action_variance(actions: np.ndarray) -> float:
-    """Behavioural diversity of a set of policies (McKee et al. 2022, SPEC 5 [A]).
+    """Behavioural diversity of a set of policies (McKee et al. 2022, spec 5 [A]).
 
     ``actions`` is ``(P, N, A)``: the actions of ``P`` compared policies on the same ``N`` sampled states. The
     variance across policies of each action dimension, summed over dimensions, averaged over states.

@@ -1,4 +1,4 @@
-"""Scores: run directories into the leaderboard's tables (SPEC 5 and 6).
+"""Scores: run directories into the leaderboard's tables (spec 5 and 6).
 
 ``runs.csv`` has one row per run (:data:`RUN_COLUMNS`):
 
@@ -11,7 +11,7 @@
   teams (``pareto_teams.pt``, loaded weights-only) on the preset's stored benchmark states of the run's layout
   (``leaderboard.states``); empty where the front holds fewer than two policies of the class (or a submitted run
   has no ``pareto_teams.pt``); ``action_variance``
-  is their mean. [A: SPEC 5 compares "the policies of that class in the learner's final population"; the
+  is their mean. [A: spec 5 compares "the policies of that class in the learner's final population"; the
   front's teams are the part of the population every learner stores, in one format.]
 
 ``summary.csv`` has, per preset, learner and metric (:data:`SUMMARY_METRICS`), the number of seeds with a value,
@@ -43,7 +43,7 @@ from moiim.run.fronts import hypervolume
 from moiim.run.storage import load_checkpoint, write_csv_atomic
 
 BUDGETS = {"0.5M": 500_000, "1.0M": 1_000_000, "1.5M": 1_500_000}
-"""The frame budgets at which the best refined fraction is read (SPEC 6)."""
+"""The frame budgets at which the best refined fraction is read (spec 6)."""
 REFINED_COLUMNS = tuple(f"best_refined_{label}" for label in (*BUDGETS, "end"))
 ACTION_VARIANCE_COLUMNS = (*(f"action_variance_{name}" for name in CLASS_NAMES), "action_variance")
 RUN_COLUMNS = ("preset", "learner", "seed", "frames", "wall_seconds", *REFINED_COLUMNS, "hypervolume",

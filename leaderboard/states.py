@@ -1,4 +1,4 @@
-"""The benchmark state sets of expected action variance (SPEC 5): fixed observations per preset and layout.
+"""The benchmark state sets of expected action variance (spec 5): fixed observations per preset and layout.
 
 Every learner's policies are compared on the same states, so that their diversity scores can be ranked. A set is
 ``STATES_PER_SET`` observations, half from planner teams (``baselines.planner``: states a team that refines

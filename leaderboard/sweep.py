@@ -1,4 +1,4 @@
-"""Sweeps: a grid of learners x presets x seeds, each run one process with one torch thread (SPEC 6).
+"""Sweeps: a grid of learners x presets x seeds, each run one process with one torch thread (spec 6).
 
 Every run of a sweep is a :class:`RunSpec` and lives in ``ROOT/<preset>/<learner>/seed<seed>``: the run
 directory its learner writes (``moiim.run.loop.train``). A run is trained with ``resume=True``, so a

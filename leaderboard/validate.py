@@ -132,7 +132,7 @@ def _check_directory(path: Path) -> None:
                             "expected the run's own files")
     for name in REQUIRED_FILES:
         if not (path / name).is_file():
-            _fail(path, f"{name} is missing; expected a run directory of SPEC 4.0 holding {', '.join(REQUIRED_FILES)}")
+            _fail(path, f"{name} is missing; expected a run directory of spec 4.0 holding {', '.join(REQUIRED_FILES)}")
 
 
 def _read_text(path: Path, name: str, expected: str) -> str:

@@ -32,7 +32,7 @@ ENV_IDS = {preset: _env_id(preset) for preset in PRESETS}
 for the whole-map sensing family, ``CooperativeMiningC3WholeMap-v0`` (a variant's own id, as Gymnasium names
 ``LunarLanderContinuous``)."""
 DEFAULT_ENV_ID = f"mining_env/CooperativeMining-{ENV_VERSION}"
-"""SPEC's name for the default preset, ``c3``: registered as well, as an alias of ``ENV_IDS["c3"]``."""
+"""The spec's name for the default preset, ``c3``: registered as well, as an alias of ``ENV_IDS["c3"]``."""
 TEAM_ENTRY_POINT = "mining_env.team_env:CooperativeMiningTeamEnv"
 VECTOR_ENTRY_POINT = "mining_env.vector_env:MiningVectorEnv"
 

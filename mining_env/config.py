@@ -3,13 +3,13 @@
 Everything that decides *what* an episode is lives here, shared by the pymunk reference env and the batched
 torch engine, so that both read the same validated numbers:
 
-* :class:`MiningConfig` -- the rules and the random draws (SPEC section 1), one documented field each.
-  Fields marked [A] are this package's choices where the paper is silent; their defaults follow SPEC.md.
+* :class:`MiningConfig` -- the rules and the random draws (spec 1), one documented field each.
+  Fields marked [A] are this package's choices where the paper is silent; their defaults and reasons are in docs/spec.md.
 * :data:`PRESETS` -- ``"c3"`` (paper fig. 3) and ``"c4"`` (paper fig. 4), the ladder's easier rungs ``"c1"``
   and ``"c2"``, and the same four rungs with whole-map sensing, ``"c1-wholemap"`` to ``"c4-wholemap"``.
 * :class:`Layout` -- an explicit world: ore positions, types, values and radii; agent classes, starts and
   observation radii. Tests and users build exact scenarios with it; :func:`sample_layout` draws one.
-* the team objectives and their normalisers (SPEC 1.6), in numpy, for anything that is not batched.
+* the team objectives and their normalisers (spec 1.6), in numpy, for anything that is not batched.
 """
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ def _check_range(name: str, value: Any, low: float = 0.0, strict_low: bool = Fal
 
 @dataclass(frozen=True)
 class MiningConfig:
-    """The rules and random draws of one cooperative-mining environment (SPEC section 1).
+    """The rules and random draws of one cooperative-mining environment (spec 1).
 
     Every field is validated at construction; a bad value raises ``ValueError`` naming the field, the value and
     what is allowed. Instances are frozen and hashable; use :meth:`replace` to derive a variant.
@@ -99,7 +99,7 @@ class MiningConfig:
     map_size: float = 100.0
     """Side of the square world ``[0, map_size]^2``."""
     max_speed: float = 5.0
-    """Units moved per step per axis at ``|dx| = 1`` (SPEC 1.3 explains why it cannot be 1). [A]"""
+    """Units moved per step per axis at ``|dx| = 1`` (spec 1.3 explains why it cannot be 1). [A]"""
     ore_value_range: tuple[float, float] = (2.0, 8.0)
     """Ore values ``v_k ~ U(low, high)``, continuous. [A]"""
     iron_radius_range: tuple[float, float] = (8.0, 12.0)
@@ -133,7 +133,7 @@ class MiningConfig:
     """``"sparse"``: reward ``Phi`` on the last step, 0 before (the paper). ``"increments"``: the change of
     ``Phi`` each step. Either way an episode's rewards sum to ``Phi``."""
     layout_seed: int = 0
-    """Seed of the layout drawn once and kept for every episode (SPEC 1.1). [A]"""
+    """Seed of the layout drawn once and kept for every episode (spec 1.1). [A]"""
     randomize_layout: bool = False
     """Draw a fresh layout at every reset from the env's seeded RNG instead of the fixed ``layout_seed`` one."""
     allow_unreachable: bool = False
@@ -240,7 +240,7 @@ class MiningConfig:
 
 
 RUNGS: tuple[str, ...] = ("c1", "c2", "c3", "c4")
-"""The ladder (SPEC 1.7a): ``c3`` and ``c4`` are the paper's settings, ``c1`` and ``c2`` easier rungs below them."""
+"""The ladder (spec 1.7a): ``c3`` and ``c4`` are the paper's settings, ``c1`` and ``c2`` easier rungs below them."""
 WHOLE_MAP_SUFFIX = "-wholemap"
 """The whole-map sensing family's presets are the rungs' names with this suffix: ``c3-wholemap``."""
 WHOLE_MAP_OBS_RADIUS = 150.0
@@ -260,12 +260,12 @@ PRESETS: dict[str, MiningConfig] = {
 }
 """Two task families over the same ladder of rungs.
 
-The SPEC-radius family: the paper's two settings (SPEC 1.2), ``c3`` (fig. 3, 16 agents) and ``c4`` (fig. 4, 18
-agents), and below them the ladder's easier rungs (SPEC 1.7a; ``python -m baselines.ladder``): ``c1`` (coupling 1,
+The 10-14 radius family: the paper's two settings (spec 1.2), ``c3`` (fig. 3, 16 agents) and ``c4`` (fig. 4, 18
+agents), and below them the ladder's easier rungs (spec 1.7a; ``python -m baselines.ladder``): ``c1`` (coupling 1,
 6 agents, 4 + 4 ores) and ``c2`` (coupling 2, 10 agents, 6 + 6 ores), teams and ores scaled down with the coupling,
 every other rule the paper presets' own. Every agent senses within a radius drawn from ``U(10, 14)``.
 
-The whole-map sensing family (SPEC 1.7b): ``c1-wholemap`` to ``c4-wholemap``, each its rung with an observation
+The whole-map sensing family (spec 1.7b): ``c1-wholemap`` to ``c4-wholemap``, each its rung with an observation
 radius of :data:`WHOLE_MAP_OBS_RADIUS`, so that every agent senses the whole map; every other rule is the rung's.
 A layout seed draws the same ores and starts in both families (the radii are the last draw of a layout)."""
 
@@ -440,7 +440,7 @@ def layout_for_seed(config: MiningConfig) -> Layout:
 
 # -- objectives -----------------------------------------------------------------------------------------------
 def team_fitness(refined: np.ndarray, layout: Layout, config: MiningConfig) -> np.ndarray:
-    """``Phi = (phi_0, phi_1)`` (eq. 8, SPEC 1.6) for a boolean ``(K,)`` mask of refined ores."""
+    """``Phi = (phi_0, phi_1)`` (eq. 8, spec 1.6) for a boolean ``(K,)`` mask of refined ores."""
     refined = np.asarray(refined, dtype=bool)
     iron, calcite = layout.ore_types == 0, layout.ore_types == 1
     phi0 = float(layout.ore_values[refined & iron].sum())
@@ -450,7 +450,7 @@ def team_fitness(refined: np.ndarray, layout: Layout, config: MiningConfig) -> n
 
 
 def fitness_bounds(layout: Layout, config: MiningConfig) -> np.ndarray:
-    """The largest ``(phi_0, phi_1)`` a team can reach on ``layout``: the normalisers of SPEC 1.6.
+    """The largest ``(phi_0, phi_1)`` a team can reach on ``layout``: the normalisers of spec 1.6.
 
     ``phi_0``: all iron refined. ``phi_1``: the best number ``n`` of refined calcite ores (with
     ``phi1_value_weighted``, the ``n`` most valuable ones). A bound of 0 (no ore of that type, or zero values)

@@ -81,7 +81,7 @@ Every agent is truncated after `max_steps` steps (50); nothing terminates an epi
 `CooperativeMiningEnv(config=None, layout=None, render_mode=None)`, or `parallel_env(preset="c3",
 layout=None, render_mode=None, **config_overrides)`. `config` is a `mining_env.config.MiningConfig`
 (default: the `c3` preset), every field validated; [A] marks a choice of this package where the paper is
-silent (SPEC.md):
+silent (docs/spec.md):
 
 | field                  | default                      | meaning                                                    |
 |------------------------|------------------------------|------------------------------------------------------------|

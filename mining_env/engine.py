@@ -1,4 +1,4 @@
-"""The batched engine: cooperative mining's rules (``docs/rules.md``, SPEC 1.8) over ``B`` episodes in torch.
+"""The batched engine: cooperative mining's rules (``docs/rules.md``, spec 1.8) over ``B`` episodes in torch.
 
 The pymunk env in :mod:`mining_env.cooperative_mining` is the reference that users step one episode at a time;
 this engine runs the same rules on ``B`` independent episodes at once, on any torch device and dtype, and is
@@ -300,7 +300,7 @@ class BatchedMiningEngine:
         return obs
 
     def _fitness(self, refined: torch.Tensor) -> torch.Tensor:
-        """``Phi (B, 2)`` of a ``(B, K)`` refined mask (SPEC 1.6)."""
+        """``Phi (B, 2)`` of a ``(B, K)`` refined mask (spec 1.6)."""
         sums = torch.bmm(refined.to(self.dtype)[:, None, :], self._fitness_matrix)[:, 0]  # (B,3)
         phi1 = sums[:, 2] * torch.exp(-sums[:, 1] / self.config.psi)
         return torch.stack([sums[:, 0], phi1], dim=1)

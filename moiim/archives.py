@@ -1,4 +1,4 @@
-"""The two behaviour archives of an island (paper 3.2.1, 3.3; SPEC 3).
+"""The two behaviour archives of an island (paper 3.2.1, 3.3; spec 3).
 
 Both hold policy ids with a latent descriptor each (a point of the behaviour space the island's autoencoder
 infers). The archives do not know how a policy is described: the caller passes ``describe(ids) -> (n, L)``,

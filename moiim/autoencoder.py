@@ -1,7 +1,7 @@
 """The behaviour-space autoencoder of an island (paper 3.2.1, alg. 4 line 2; AURORA, Cully 2019).
 
 An island infers its behaviour space from the trajectories in its replay buffer: an autoencoder is trained to
-reconstruct a fixed-length summary of each trajectory, and its 2-D latent code [A: SPEC 3] is the behaviour
+reconstruct a fixed-length summary of each trajectory, and its 2-D latent code [A: spec 3] is the behaviour
 descriptor that both archives and NS-ES's novelty use. After every :meth:`BehaviourAutoencoder.retrain` the
 latent space has moved, so the caller re-projects both archives: it keeps each archived policy's summary
 (:meth:`BehaviourAutoencoder.summarize`, network-independent) and maps them again with
@@ -58,7 +58,7 @@ from moiim.flat_parameters import flatten_parameters, zero_grad
 from moiim.validation import check, is_int
 
 LATENT_DIM = 2
-"""Dimension of the behaviour space [A] (SPEC 3)."""
+"""Dimension of the behaviour space [A] (spec 3)."""
 MIN_INPUT_STD = 0.1
 """Floor of the input standard deviations (inputs are symlog sensors and actions, of order 1)."""
 

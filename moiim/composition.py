@@ -19,7 +19,7 @@ term keeps every class in the teams (paper 3.3). :func:`composition_objective` i
 :func:`composition_gradient` with its finite differences.
 
 Nothing here depends on there being three options: MO-AIM's softmax over its mainlands and MRL's over its islands
-(SPEC 4.2, 4.3) are this update over their own options (``baselines.moaim``, ``baselines.mrl``).
+(spec 4.2, 4.3) are this update over their own options (``baselines.moaim``, ``baselines.mrl``).
 """
 
 from __future__ import annotations

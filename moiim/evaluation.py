@@ -5,7 +5,7 @@ Batches of teams that are ready at the same time can share one engine call
 never interact, so each batch's outcome is the one it would have alone (bit for bit on the CPU).
 
 A team's agents play the run's fixed layout: the ores, the start positions and the observation radii of its
-slots come from the layout, the classes from the team (compositions differ between teams, SPEC 3). Every agent
+slots come from the layout, the classes from the team (compositions differ between teams, spec 3). Every agent
 has its own weights: the ``B * S`` flat vectors of a batch of teams become one ``GroupedPolicyStack``, which runs
 an actor that plays several slots once per step for all of them.
 """
@@ -29,7 +29,7 @@ class Evaluation:
     phi: np.ndarray
     """``(B, 2)`` team fitness ``Phi``."""
     phi_normalised: np.ndarray
-    """``(B, 2)`` ``Phi`` over the layout's bounds (SPEC 1.6), in ``[0, 1]``."""
+    """``(B, 2)`` ``Phi`` over the layout's bounds (spec 1.6), in ``[0, 1]``."""
     refined_fraction: np.ndarray
     """``(B,)`` fraction of the ores the team refined."""
     class_credits: np.ndarray
@@ -56,7 +56,7 @@ class TeamEvaluator:
 
     def __init__(self, config: MiningConfig, layout: Layout, device: str | torch.device = "cpu",
                  dtype: torch.dtype = torch.float32):
-        # Teams are drawn slot by slot from mu (SPEC 3), so a team may have a class short of the coupling: it
+        # Teams are drawn slot by slot from mu (spec 3), so a team may have a class short of the coupling: it
         # plays and scores 0, which the composition update learns from.
         config = config.replace(allow_unreachable=True)
         self.config, self.layout, self.device, self.dtype = config, layout, torch.device(device), dtype

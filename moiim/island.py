@@ -14,7 +14,7 @@ Behaviours. A policy is described by its trajectory in its latest mainland gener
 teams in population order, when it plays in several), kept as the autoencoder's fixed-size summary; every
 member of either archive has one, so re-projecting an archive after a retrain needs no new rollout. The novelty
 archive's descriptors are refreshed at each retrain, not when a member plays again. A perturbed or new island
-policy is described by one episode in the ES parent's team (SPEC 3: the team it last played in; here the first
+policy is described by one episode in the ES parent's team (spec 3: the team it last played in; here the first
 elite team it plays in at the last archive refresh [A]), in every slot the parent plays there, and those frames
 count.
 """

@@ -17,7 +17,7 @@ objectives **maximised**) and hands it here with the teams. :func:`next_generati
      the drawn one is the same policy, the policy is kept as it is. Two readings of the paper's "single-point
      crossover ... sampling policies from low-fitness and elite teams" [A]:
 
-     - ``crossover="policy"`` (default, SPEC 3): every policy is crossed with its partner, one-point on the
+     - ``crossover="policy"`` (default, spec 3): every policy is crossed with its partner, one-point on the
        flat vectors;
      - ``crossover="team"``: one-point over the team's list of ``n`` policies: a cut uniform in ``1..n-1``, and
        the head or the tail (probability 1/2 each) takes the partners, whole; the other side keeps ``t_y``'s
@@ -25,7 +25,7 @@ objectives **maximised**) and hands it here with the teams. :func:`next_generati
        its children intact, and mutation makes near copies;
    * mutation: each policy that crossover left in the new team (one per distinct policy of ``t_y``), with
      probability ``m_p``, perturbs ``round(m_f * D)`` distinct weights ``w`` by ``N(0, (std_scale * |w|)^2)``
-     (paper 4.2.2; SPEC 3 [A], as MERL);
+     (paper 4.2.2; spec 3 [A], as MERL);
 4. returns the next population: the elites (best first), then the new teams (line 12).
 
 Every policy that a new team holds and that did not exist before is registered with its parents (``crossover``:
@@ -153,7 +153,7 @@ def one_point_crossover(a: torch.Tensor, b: torch.Tensor, rng: np.random.Generat
 def mutate(vector: torch.Tensor, rng: np.random.Generator, fraction: float = 0.15,
            std_scale: float = 0.1) -> torch.Tensor:
     """A copy of ``vector`` where ``round(fraction * D)`` distinct weights ``w`` get ``+ N(0, (std_scale * |w|)^2)``
-    (paper 4.2.2: ``m_f = 0.15``; SPEC 3 [A]: std ``0.1 |w|``, as MERL). A weight at exactly 0 stays 0."""
+    (paper 4.2.2: ``m_f = 0.15``; spec 3 [A]: std ``0.1 |w|``, as MERL). A weight at exactly 0 stays 0."""
     out = vector.clone()
     picked = rng.choice(out.shape[0], size=int(round(fraction * out.shape[0])), replace=False)
     w = out[picked].double()

@@ -27,7 +27,7 @@ Defaults [A] (the paper gives none): ``Z = 10``, ``sigma = 0.02`` (Salimans et a
 ``lr sqrt(Z / 12) / (Z sigma)``, which is ``sigma / 2`` at ``lr = 0.002`` for ``Z = 10``, and the raw update
 moves about as much at a typical novelty ``eta ~ 0.3`` in the standardised latent.
 
-How a perturbed policy is described is the caller's business (SPEC 3: roll it out in the team it last played
+How a perturbed policy is described is the caller's business (spec 3: roll it out in the team it last played
 in, and count those frames): ``describe`` takes the ``(Z, D)`` perturbed vectors and returns their ``(Z, 2)``
 descriptors and the number of environment frames it used. The noise is drawn apart, by :func:`draw_noise` from a
 ``torch.Generator`` passed by the caller, so that a seed fixes the step and a caller may draw it, and roll out

@@ -1,6 +1,6 @@
 """Actors: one MLP per agent, as a torch module, as a flat parameter vector, and stacked for batched inference.
 
-An actor maps the 20 sensor values to the 3 actions: ``20 -> 64 -> 64 -> 64 -> 3``, ReLU, tanh output (SPEC 2).
+An actor maps the 20 sensor values to the 3 actions: ``20 -> 64 -> 64 -> 64 -> 3``, ReLU, tanh output (spec 2).
 The evolutionary operators work on flat vectors, gradient learners on modules, and rollouts on a
 :class:`PolicyStack`, where ``P`` actors' weights are stacked so that one batched matrix product per layer runs
 all of them (:class:`GroupedPolicyStack` when actors repeat across rows: each once, its rows in one product). The

@@ -15,7 +15,7 @@ origin                      parents
 ``crossover+mutation``      2       both: the crossover child was mutated before it ever played
 ``es``                      1       the island's NS-ES result, from the policy the strategy ``chi`` drew
 ``ddpg``                    0 or 1  the island's DDPG actor (its previous snapshot as parent, if any)
-``mutation+ppo``            1       an island's mutated policy improved by PPO (MO-AIM's islands, SPEC 4.2)
+``mutation+ppo``            1       an island's mutated policy improved by PPO (MO-AIM's islands, spec 4.2)
 ==========================  ======  ==========================================================================
 
 The registry also keeps, per policy, the number of mainland teams it played in and the sum of the ``Phi`` it

@@ -1,4 +1,4 @@
-"""Teams, and team sampling from the composition distribution ``mu`` (alg. 2, lines 6 and 13; SPEC 3).
+"""Teams, and team sampling from the composition distribution ``mu`` (alg. 2, lines 6 and 13; spec 3).
 
 A population of ``M`` teams of ``S`` agents is two ``(M, S)`` integer arrays: the policy id in each slot (ids of a
 :class:`moiim.registry.PolicyRegistry`) and the class of each slot. One policy may sit in several slots and
@@ -94,7 +94,7 @@ def _check_mu(mu: np.ndarray) -> np.ndarray:
 def sample_teams(n_teams: int, team_size: int, mu: np.ndarray, pools: Sequence[np.ndarray],
                  rng: np.random.Generator, shared: bool = False, classes: np.ndarray | None = None) -> Teams:
     """``n_teams`` teams of ``team_size`` slots: each slot draws its class from ``Categorical(mu)``, then a policy
-    of that class uniformly from ``pools[class]`` (SPEC 3, alg. 2 lines 6 and 13).
+    of that class uniformly from ``pools[class]`` (spec 3, alg. 2 lines 6 and 13).
 
     ``classes`` (``team_size`` class indices) gives every team that composition instead, and no class is drawn
     (``TrainConfig.composition="preset"``); a class it names must have a policy.

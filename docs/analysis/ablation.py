@@ -2,7 +2,7 @@
 
     python -m moiim train --preset paper-c1 --set progress_bonus=0.01 --seed S --frames 5e5 \\
         --out runs/ablation/paper-c1+progress_bonus=0.01/seedS
-    python docs/analysis/ablation.py [--runs runs/ablation] [--out docs/ablation.csv] [--bases docs/moiim_ladder.csv]
+    python docs/analysis/ablation.py [--runs runs/ablation] [--out docs/findings/ablation.csv] [--bases docs/findings/moiim_ladder.csv]
 
 Reads ``RUNS/VARIANT/seedS/{config.json,metrics.csv}``. A variant's changes are read from its runs' ``config.json``
 against every ``moiim.config.PRESETS`` entry of the same rung but ``tuned-*`` (which is one of the variants): the
@@ -66,7 +66,7 @@ def with_bases(runs: pd.DataFrame, bases: pd.DataFrame) -> pd.DataFrame:
     """``runs`` and, for each base preset that has no run of its own there, its rows of ``bases``."""
     missing = sorted(set(runs["base"]) - set(runs["variant"]))
     rows = bases[bases["preset"].isin(missing)].rename(columns={"preset": "variant"})
-    rows = rows.assign(base=rows["variant"], changes="(the preset; docs/moiim_ladder.csv)")
+    rows = rows.assign(base=rows["variant"], changes="(the preset; docs/findings/moiim_ladder.csv)")
     return pd.concat([rows[[c for c in runs if c in rows]], runs], ignore_index=True)
 
 
@@ -79,8 +79,8 @@ def with_stored(runs: pd.DataFrame, stored: pd.DataFrame) -> pd.DataFrame:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=Path, default=Path("runs/ablation"))
-    parser.add_argument("--out", type=Path, default=Path("docs/ablation.csv"))
-    parser.add_argument("--bases", type=Path, default=Path("docs/moiim_ladder.csv"))
+    parser.add_argument("--out", type=Path, default=Path("docs/findings/ablation.csv"))
+    parser.add_argument("--bases", type=Path, default=Path("docs/findings/moiim_ladder.csv"))
     args = parser.parse_args()
     runs = table(args.runs)
     if args.bases.exists():

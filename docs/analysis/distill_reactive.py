@@ -16,7 +16,7 @@ prints, per layout, what the teacher and the student team refine, one determinis
 iteration. A student team that refines what its teacher does shows that the actor can express the team, and that
 a learner that stops below the row stops in the search. The student's score is not monotone in the iterations: on
 ``c1``, whose teacher is two convoys, a student that played its teacher's 6 ores of layout 0 at iteration 6 fell to
-1 at iteration 7 (the README reports 4 iterations).
+1 at iteration 7 (docs/findings.md reports 4 iterations).
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
     python docs/analysis/es_landscape.py RUN_DIR [RUN_DIR ...] [--draws 3] [--pairs 32]
         [--sigmas 1e-6 1e-5 1e-4 1e-3 5e-3 0.02 0.08] [--climb-steps 10] [--populations 8 64 256]
-        [--out docs/es_landscape.csv]
+        [--out docs/findings/es_landscape.csv]
 
 An NS-ES step (``moiim.novelty_es``, alg. 1) estimates the gradient of the Gaussian-smoothed novelty from ``Z``
 perturbations ``theta +- sigma eps``; the estimate carries information only where the novelty is close to linear
@@ -156,7 +156,7 @@ def main() -> None:
     parser.add_argument("--sigmas", type=float, nargs="+", default=[1e-6, 1e-5, 1e-4, 1e-3, 5e-3, 0.02, 0.08])
     parser.add_argument("--climb-steps", type=int, default=10)
     parser.add_argument("--populations", type=int, nargs="+", default=[8, 64, 256])
-    parser.add_argument("--out", type=Path, default=Path("docs/es_landscape.csv"))
+    parser.add_argument("--out", type=Path, default=Path("docs/findings/es_landscape.csv"))
     args = parser.parse_args()
     torch.set_num_threads(1)
     rows, climbs, own_sigma = [], [], {}

@@ -1,6 +1,6 @@
 """MOI-IM on every rung of the ladder: the table and the curves, from run directories.
 
-    python docs/analysis/moiim_ladder.py [--runs runs/ladder runs/ablation] [--out docs/moiim_ladder.csv]
+    python docs/analysis/moiim_ladder.py [--runs runs/ladder runs/ablation] [--out docs/findings/moiim_ladder.csv]
 
 A run is a preset's run when its ``config.json`` is that preset's config (``moiim.config.PRESETS``, whatever
 the seed and the run control), wherever it lies under ``--runs``: ``python -m moiim train --preset tuned-c3``
@@ -87,7 +87,7 @@ def reference_lines(ladder: pd.DataFrame, rung: str) -> pd.DataFrame:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=Path, nargs="+", default=[Path("runs/ladder"), Path("runs/ablation")])
-    parser.add_argument("--out", type=Path, default=Path("docs/moiim_ladder.csv"))
+    parser.add_argument("--out", type=Path, default=Path("docs/findings/moiim_ladder.csv"))
     parser.add_argument("--ladder", type=Path, default=Path("docs/ladder.csv"))
     args = parser.parse_args()
     found = preset_runs(args.runs)

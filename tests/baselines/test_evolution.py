@@ -1,4 +1,4 @@
-"""NSGA-II and SPEA2 over teams (SPEC 4.1): seeded bit-identity, frames, composition, the genome, bad configs."""
+"""NSGA-II and SPEA2 over teams (spec 4.1): seeded bit-identity, frames, composition, the genome, bad configs."""
 
 import numpy as np
 import pandas as pd

@@ -1,4 +1,4 @@
-"""MO-AIM (SPEC 4.2): seeded bit-identity, every engine step counted, the islands' PPO products, the mu update
+"""MO-AIM (spec 4.2): seeded bit-identity, every engine step counted, the islands' PPO products, the mu update
 over the mainlands against its utilities, migration by the allocation, bad configs."""
 
 import numpy as np

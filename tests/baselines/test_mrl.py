@@ -1,4 +1,4 @@
-"""MRL (SPEC 4.3): seeded bit-identity, every engine step counted, the agents' islands from mu (at least one per
+"""MRL (spec 4.3): seeded bit-identity, every engine step counted, the agents' islands from mu (at least one per
 class), the mixed reward, the mu update on the island fitnesses, the best island's team, bad configs."""
 
 import numpy as np

@@ -1,5 +1,5 @@
 """baselines.planner: the convoy planner's known answers on explicit layouts, its determinism, its model against
-the real rules, and the ceiling it reaches on every ladder rung (SPEC 4.4)."""
+the real rules, and the ceiling it reaches on every ladder rung (spec 4.4)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""SB3's PPO with the SPEC 2 actor on the batched engine (baselines.policy_gradient): the actor round-trips to
+"""SB3's PPO with the spec 2 actor on the batched engine (baselines.policy_gradient): the actor round-trips to
 moiim.policy vectors, the VecEnv's steps and frames, the seeding that makes PPO exact, PPO raising the utility."""
 
 import random
@@ -44,7 +44,7 @@ def test_the_sb3_actor_is_the_spec_2_actor_and_round_trips_to_a_flat_vector():
     # batched matmuls sum in another order: float32 rounding of pre-activations in the hundreds, not a layout error
     torch.testing.assert_close(deterministic, stacked, rtol=1e-4, atol=1e-4)
     assert (deterministic.abs() <= 1).all()  # tanh output; the Gaussian's noise is around it
-    with pytest.raises(ValueError, match="SPEC 2 actor"):
+    with pytest.raises(ValueError, match="spec 2 actor"):
         load_actor_vector(model.policy, torch.zeros(n_parameters() - 1))
 
 

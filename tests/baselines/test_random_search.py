@@ -1,5 +1,5 @@
 """baselines.random_search: exact frame accounting, seeded runs, the best-so-far curve, the class-shared actors,
-and clear errors for bad settings (SPEC 4.4)."""
+and clear errors for bad settings (spec 4.4)."""
 
 import numpy as np
 import pandas as pd

@@ -1,5 +1,5 @@
 """baselines.reactive: the greedy-reactive policy reads the 20 sensors as documented, gives valid deterministic
-actions through the engine, and refines ores on the easiest rung (SPEC 4.4); the heading search finds the
+actions through the engine, and refines ores on the easiest rung (spec 4.4); the heading search finds the
 heading, and the two convoys, that explicit layouts need."""
 
 import math

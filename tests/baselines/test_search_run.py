@@ -1,4 +1,4 @@
-"""random-search as a run (SPEC 4.4 on the protocol of 4.0): it is baselines.random_search, a row per batch."""
+"""random-search as a run (spec 4.4 on the protocol of 4.0): it is baselines.random_search, a row per batch."""
 
 import numpy as np
 import pandas as pd

@@ -103,7 +103,7 @@ def test_summary_bootstrap_interval_of_two_seeds(tmp_path, states_root):
 def test_reference_rows_put_the_planner_at_the_ceiling(tmp_path, states_root):
     run = _run(tmp_path, "a", 0, [1_500_000], [0.0], [[0.0, 0.0]], _teams((BIAS, -BIAS)))
     runs = score_runs([(run, "random-search")], states_root=states_root).runs.set_index("learner")
-    assert runs.loc["planner", "best_refined_end"] >= 0.95  # SPEC 4.4: 99 % on c3
+    assert runs.loc["planner", "best_refined_end"] >= 0.95  # spec 4.4: 99 % on c3
     assert runs.loc["planner", "source"] == "reference"
 
 

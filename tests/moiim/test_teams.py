@@ -1,4 +1,4 @@
-"""moiim.teams: the Teams container and team sampling from mu (SPEC 3: class ~ Categorical(mu), then a uniform
+"""moiim.teams: the Teams container and team sampling from mu (spec 3: class ~ Categorical(mu), then a uniform
 policy of that class)."""
 
 import numpy as np

@@ -1,0 +1,101 @@
+"""The analysis scripts behind docs/findings.md stay runnable: each on a tiny budget, on real short runs, with the
+known answers of the findings where a tiny budget still gives them."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from moiim.__main__ import main as moiim_main
+
+ROOT = Path(__file__).resolve().parents[2]
+ANALYSIS = ROOT / "docs" / "analysis"
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+pytestmark = pytest.mark.xdist_group("analysis")  # one worker makes the runs once (make test: --dist loadgroup)
+
+
+def script(name: str, *args, cwd: Path) -> str:
+    """Run ``docs/analysis/<name>.py`` with ``args``; its standard output."""
+    done = subprocess.run([sys.executable, str(ANALYSIS / f"{name}.py"), *map(str, args)], cwd=cwd, env=ENV,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done.stdout
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Two seeds of the tuned-c1 preset, long enough for one migration period (its island diagnostics)."""
+    root = tmp_path_factory.mktemp("runs")
+    for seed in (0, 1):
+        assert moiim_main(["train", "--preset", "tuned-c1", "--seed", str(seed), "--frames", "25000", "--quiet",
+                           "--out", str(root / "tuned-c1" / f"seed{seed}")]) == 0
+    return root
+
+
+def test_the_ablation_table_finds_the_preset_a_variant_changes(runs, tmp_path):
+    script("ablation", "--runs", runs, "--out", tmp_path / "ablation.csv",
+           "--bases", ROOT / "docs/findings/moiim_ladder.csv", cwd=tmp_path)
+    table = pd.read_csv(tmp_path / "ablation.csv")
+    tuned = table[table["variant"] == "tuned-c1"]
+    assert tuned["seed"].tolist() == [0, 1] and set(tuned["base"]) == {"paper-c1"}
+    assert set(tuned["changes"]) == {"progress_bonus=0.01 immigrants=5 ddpg.action_l2=1.0"}
+
+
+def test_the_moiim_ladder_names_a_run_by_its_preset_and_writes_its_curves(runs, tmp_path):
+    script("moiim_ladder", "--runs", runs, "--out", tmp_path / "moiim_ladder.csv", "--ladder", ROOT / "docs/ladder.csv",
+           cwd=tmp_path)
+    table = pd.read_csv(tmp_path / "moiim_ladder.csv")
+    assert table[table["preset"] == "tuned-c1"]["seed"].tolist() == [0, 1]
+    assert (tmp_path / "moiim_ladder_c1.png").stat().st_size > 0
+    assert set(pd.read_csv(tmp_path / "moiim_operators.csv")["class"]) == {"rover", "excavator", "refiner"}
+
+
+def test_convoys_group_a_runs_best_team(runs, tmp_path):
+    out = script("convoys", runs / "tuned-c1" / "seed0", cwd=tmp_path)
+    assert "refines" in out and "of 8" in out and "full" in out
+
+
+def test_ddpg_utility_scores_the_runs_and_fresh_actors(runs, tmp_path):
+    for flags in ([], ["--fresh", "--exploratory"]):
+        out = script("ddpg_utility", runs / "tuned-c1" / "seed0", "--updates", "5", *flags, cwd=tmp_path)
+        assert "go-to-ore" in out and "random" in out
+
+
+def test_es_landscape_plays_perturbations_and_climbs(runs, tmp_path):
+    script("es_landscape", runs / "tuned-c1" / "seed0", "--draws", "1", "--pairs", "1", "--sigmas", "0.02",
+           "--climb-steps", "1", "--populations", "2", "--out", tmp_path / "es.csv", cwd=tmp_path)
+    table = pd.read_csv(tmp_path / "es.csv")
+    assert set(table["class"]) == {"rover", "excavator", "refiner"} and (table["sigma"].dropna() == 0.02).all()
+    assert len(pd.read_csv(tmp_path / "es_climb.csv")) and (tmp_path / "es.png").stat().st_size > 0
+
+
+def test_same_distribution_compares_two_sets_of_runs(runs, tmp_path):
+    script("same_distribution", "--before", runs / "tuned-c1" / "seed0", "--after", runs / "tuned-c1" / "seed1",
+           "--frames", "2e4", "--out", tmp_path / "same.csv", cwd=tmp_path)
+    table = pd.read_csv(tmp_path / "same.csv")
+    assert "best_refined_fraction" in set(table["metric"]) and table["p_mannwhitney"].between(0, 1).all()
+
+
+def test_the_convoy_tour_of_c1_layout_0_refines_7_of_its_8_ores(tmp_path):
+    assert "[7] of 8 ores refined" in script("convoy_tour", "--preset", "c1", "--seeds", "0", cwd=tmp_path)
+
+
+def test_the_best_straight_path_on_c1_layout_0_passes_4_of_its_8_ores(tmp_path):
+    out = script("straight_path_bound", "--preset", "c1", "--seeds", "0", "--reach", "0", cwd=tmp_path)
+    assert "layouts [0]: [4] of 8" in out
+
+
+def test_distill_reactive_runs_a_dagger_iteration(tmp_path):
+    out = script("distill_reactive", "--preset", "c1", "--seeds", "0", "--iterations", "1", "--episodes", "2",
+                 "--fit-steps", "5", cwd=tmp_path)
+    assert "c1 layout 0 iteration 1: teacher 0.7500" in out  # the teacher is the ladder's reactive, best headings
+
+
+def test_first_success_and_random_actor_motion_run(tmp_path):
+    assert "0.0050" in script("first_success", "--preset", "paper-c1", "--seeds", "0", "--scales", "1", "--teams", "200",
+                              cwd=tmp_path)
+    assert "init_scale 1: mean |move| 0.08" in script("random_actor_motion", "--preset", "c1", "--scales", "1",
+                                                       "--teams", "4", cwd=tmp_path)
