@@ -21,7 +21,8 @@ learners train on, ``layout_seed = seed``):
 
 Each cell is cached as a small JSON file under ``--cache``, so that an interrupted run resumes where it stopped.
 The printed table and ``--out`` give, per rung and row, the mean, minimum and maximum over the seeds, and the
-per-seed values; a bar chart of the largest budget lands beside it (``.png``).
+per-seed values; the rows of rungs not measured this time are kept from the ``--out`` already there, so that the
+table grows rung by rung. A bar chart of the largest budget lands beside it (``.png``), one panel per task family.
 """
 
 from __future__ import annotations
@@ -40,9 +41,7 @@ from baselines.planner import planner_score
 from baselines.random_search import RandomSearchConfig, random_search
 from baselines.reactive import best_heading_search, convoys_affordable, reactive_score
 from mining_env import ENV_IDS
-from mining_env.config import layout_for_seed, make_config
-
-RUNGS = ("c1", "c2", "c3", "c4")
+from mining_env.config import RUNGS, WHOLE_MAP_SUFFIX, layout_for_seed, make_config
 
 
 @dataclass(frozen=True)
@@ -124,6 +123,17 @@ def summarise(results: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
+def keep_other_rungs(summary: pd.DataFrame, path: Path) -> pd.DataFrame:
+    """``summary`` and the rows of the table at ``path`` (if there is one) of the rungs ``summary`` has none of,
+    rungs in :data:`mining_env.PRESETS` order."""
+    if not path.exists():
+        return summary
+    stored = pd.read_csv(path, dtype={"per_seed": str, "layout_seeds": str})
+    both = pd.concat([stored[~stored["rung"].isin(summary["rung"])], summary], ignore_index=True)
+    order = {rung: i for i, rung in enumerate(ENV_IDS)}
+    return both.sort_values("rung", key=lambda rungs: rungs.map(order), kind="stable", ignore_index=True)
+
+
 def print_table(summary: pd.DataFrame) -> None:
     for rung, group in summary.groupby("rung", sort=False):
         first = group.iloc[0]
@@ -136,7 +146,7 @@ def print_table(summary: pd.DataFrame) -> None:
 
 def plot(summary: pd.DataFrame, path: Path) -> None:
     """Bars per rung: the planner, the reactive rows and every random search at the largest budget, with the
-    range over seeds."""
+    range over seeds; a panel per task family."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -145,20 +155,25 @@ def plot(summary: pd.DataFrame, path: Path) -> None:
     largest = summary.frames.max()
     shown = summary[(summary.frames == 0) | (summary.frames == largest)]
     shown = shown[~shown.method.str.startswith("planner,")]
-    methods, rungs = list(dict.fromkeys(shown.method)), list(dict.fromkeys(shown.rung))
+    methods = list(dict.fromkeys(shown.method))
+    families = [(name, [r for r in dict.fromkeys(shown.rung) if r.endswith(WHOLE_MAP_SUFFIX) == whole_map])
+                for name, whole_map in (("observation radius 10-14", False), ("whole-map sensing", True))]
+    families = [(name, rungs) for name, rungs in families if rungs]
     width = 0.8 / len(methods)
-    fig, ax = plt.subplots(figsize=(12, 4.5))
-    for i, method in enumerate(methods):
-        part = shown[shown.method == method].set_index("rung").reindex(rungs)
-        x = np.arange(len(rungs)) + (i - (len(methods) - 1) / 2) * width
-        err = np.vstack([part["mean"] - part["min"], part["max"] - part["mean"]]) * 100
-        label = method if (part["frames"] == 0).all() else f"{method} ({largest / 1e6:.2g} M frames)"
-        ax.bar(x, part["mean"] * 100, width, yerr=err, capsize=2, label=label)
-    ax.set_xticks(np.arange(len(rungs)), rungs)
-    ax.set_ylabel("ores refined (%), mean and range over layout seeds")
-    ax.set_ylim(0, 105)
-    ax.set_title("The ladder: ceiling (planner), sensors without learning (reactive), random search")
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig, axes = plt.subplots(1, len(families), figsize=(6 * len(families) + 3, 4.5), squeeze=False, sharey=True)
+    for ax, (family, rungs) in zip(axes[0], families):
+        for i, method in enumerate(methods):
+            part = shown[shown.method == method].set_index("rung").reindex(rungs)
+            x = np.arange(len(rungs)) + (i - (len(methods) - 1) / 2) * width
+            err = np.vstack([part["mean"] - part["min"], part["max"] - part["mean"]]) * 100
+            label = method if (part["frames"].fillna(0) == 0).all() else f"{method} ({largest / 1e6:.2g} M frames)"
+            ax.bar(x, part["mean"] * 100, width, yerr=err, capsize=2, label=label)
+        ax.set_xticks(np.arange(len(rungs)), rungs)
+        ax.set_ylim(0, 105)
+        ax.set_title(family)
+    axes[0][0].set_ylabel("ores refined (%), mean and range over layout seeds")
+    fig.suptitle("The ladder: ceiling (planner), sensors without learning (reactive), random search")
+    axes[0][-1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     tmp = path.with_name(path.stem + ".tmp.png")
     fig.savefig(tmp, dpi=120)
@@ -168,7 +183,8 @@ def plot(summary: pd.DataFrame, path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rungs", nargs="+", default=list(RUNGS), choices=list(ENV_IDS))
+    parser.add_argument("--rungs", nargs="+", default=list(RUNGS), choices=list(ENV_IDS),
+                        help="default: the 10-14 radius family, c1 to c4")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4], help="layout seeds")
     parser.add_argument("--frames", nargs="+", type=float, default=[5e5, 1.5e6],
                         help="random-search budgets, in frames")
@@ -183,6 +199,7 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     summary = summarise(measure(args.rungs, args.seeds, budgets, args.ceiling_layouts, args.cache))
     print_table(summary)
+    summary = keep_other_rungs(summary, args.out)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(".tmp")
     summary.to_csv(tmp, index=False, float_format="%.4f")

@@ -9,7 +9,9 @@ The input is what ``python -m leaderboard score`` stores in ``leaderboard/result
   reach, or a reference row that has only ``best_refined_end``);
 - ``runs.csv`` (optional), one row per run: every column shown as stored on the page (a folded table per
   preset), and the number of runs and env versions per preset in both outputs;
-- ``figures/*.png``, shown in name order with a caption for the known names (the file name otherwise).
+- ``figures/*.png``, shown in name order with a caption for the known names (the file name otherwise);
+- ``claims.csv`` (optional): the paper's claims tested on the stored results (``leaderboard.claims``), shown as a
+  table of their verdicts and evidence.
 
 Both outputs show what is stored, nothing recomputed: per preset, one table with a row per learner, sorted by
 the best refined fraction at the largest frame budget that every learner of the preset reached (so that rows
@@ -47,8 +49,10 @@ from typing import Callable, Sequence
 import numpy as np
 import pandas as pd
 
+from leaderboard.claims import CLAIM_COLUMNS
 from leaderboard.figures import figure_caption
 from leaderboard.score import REFINED_COLUMNS, SUMMARY_COLUMNS
+from mining_env.config import WHOLE_MAP_SUFFIX
 from moiim.run.storage import write_bytes_atomic
 
 KINDS = ("learner", "reference")
@@ -291,8 +295,16 @@ def _md_learner(row: Row) -> str:
     return f"{name} ({role})" if role else name
 
 
+_CLAIMS_NOTE = ("Each claim of the paper, tested on the presets that hold its runs (`leaderboard.claims`): a "
+                "comparison's difference is the mean over seeds of the paired per-seed difference (a seed is a "
+                "layout), with its 95 % bootstrap interval; *holds* when every comparison is above 0, *does not "
+                "hold* when one is below 0 or 0 on every seed, *cannot be told apart* otherwise. Refined "
+                "fractions in %.")
+
+
 def render_markdown(tables: Sequence[Table], columns: Sequence[Column], figures: Sequence[tuple[str, str]],
-                    results: str, page: str, runs: pd.DataFrame | None, stamp: str | None = None) -> str:
+                    results: str, page: str, runs: pd.DataFrame | None, stamp: str | None = None,
+                    claims: pd.DataFrame | None = None) -> str:
     """``LEADERBOARD.md``: ``figures`` are (caption, relative path) pairs; ``results`` the results directory
     and ``page`` the static page as the reader finds them from the file."""
     lines = ["# Leaderboard", ""]
@@ -304,7 +316,8 @@ def render_markdown(tables: Sequence[Table], columns: Sequence[Column], figures:
     if not tables:
         lines += ["No results are stored yet.", ""]
     for table in tables:
-        lines += [f"## {_md_escape(table.preset)}", "", _sort_note(table) + _runs_note(runs, table.preset), ""]
+        lines += [f"## {_md_escape(heading(table.preset))}", "",
+                  _sort_note(table) + _runs_note(runs, table.preset) + _fronts_note(runs, table.preset), ""]
         header = ["learner", "seeds"] + [c.title for c in columns]
         lines.append("| " + " | ".join(header) + " |")
         lines.append("|" + "|".join([":--", "--:"] + ["--:"] * len(columns)) + "|")
@@ -313,11 +326,40 @@ def render_markdown(tables: Sequence[Table], columns: Sequence[Column], figures:
             cells += [_cell_text(c, row.cells.get(c.metric), row.seeds) for c in columns]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
+    if claims is not None and len(claims):
+        lines += ["## The paper's claims", "", _CLAIMS_NOTE, "", "| claim | preset | verdict | evidence |",
+                  "|:--|:--|:--|:--|"]
+        lines += [f"| {_md_escape(row.statement)} (fig. {row.figure}) | {_md_escape(row.preset)} | **{row.verdict}** "
+                  f"| {_md_escape(row.evidence)} |" for row in claims.itertuples(index=False)]
+        lines.append("")
     if figures:
         lines += ["## Figures", ""]
         for text, path in figures:
             lines += [f"![{_md_escape(text)}]({path})", "", f"*{_md_escape(text)}*", ""]
     return "\n".join(lines)
+
+
+def heading(preset: str) -> str:
+    """A preset's table title: its name and its task family."""
+    family = "whole-map sensing" if preset.endswith(WHOLE_MAP_SUFFIX) else "observation radius 10-14"
+    return f"{preset} ({family})"
+
+
+def _fronts_note(runs: pd.DataFrame | None, preset: str) -> str:
+    """Names the learners whose every final front is one team: their hypervolume scores that team alone."""
+    rows = _runs_of(runs, preset)
+    if rows is None or "cardinality" not in rows.columns:
+        return ""
+    if "source" in rows.columns:  # a reference row plays one team by design
+        rows = rows[rows["source"] != "reference"]
+    if not len(rows):
+        return ""
+    single = sorted(str(learner) for learner, group in rows.groupby("learner") if (group["cardinality"] == 1).all())
+    if not single:
+        return ""
+    who = "Every learner's final front" if len(single) == rows["learner"].nunique() else \
+        f"The final front of {', '.join(single)}"
+    return f" {who} is one team on every seed (front size 1): the hypervolume then scores one team, not a trade-off."
 
 
 def _runs_of(runs: pd.DataFrame | None, preset: str) -> pd.DataFrame | None:
@@ -376,6 +418,7 @@ tbody.references tr:first-child > * { border-top: 2px solid #b9b29a; }
 details { margin: 0.4rem 0 1rem; } summary { cursor: pointer; color: #4a525c; }
 figure { margin: 1.5rem 0; } figure img { max-width: 100%; height: auto; border: 1px solid #e3e6ea; }
 figcaption { color: #4a525c; margin-top: 0.3rem; }
+table.claims td { white-space: normal; vertical-align: top; max-width: 32rem; } td.evidence { font-size: 0.85em; }
 """
 
 SCRIPT = """
@@ -500,7 +543,8 @@ def _html_runs(runs: pd.DataFrame) -> list[str]:
 
 
 def render_html(tables: Sequence[Table], columns: Sequence[Column], figures: Sequence[Figure],
-                runs: pd.DataFrame | None, results: str, stamp: str | None = None) -> str:
+                runs: pd.DataFrame | None, results: str, stamp: str | None = None,
+                claims: pd.DataFrame | None = None) -> str:
     """``index.html``: the figures are referenced as ``figures/NAME``."""
     csp = ("default-src 'none'; img-src 'self'; style-src 'unsafe-inline'; script-src 'unsafe-inline'; "
            "base-uri 'none'; form-action 'none'")
@@ -518,13 +562,24 @@ def render_html(tables: Sequence[Table], columns: Sequence[Column], figures: Seq
     for table in tables:
         slug = re.sub(r"[^\w.-]+", "-", table.preset)
         out.append(f'<section class="preset" id="preset-{html.escape(slug)}">')
-        out.append(f"<h2>{html.escape(table.preset)}</h2>")
-        out.append(f'<p class="note">{html.escape(_sort_note(table) + _runs_note(runs, table.preset))}</p>')
+        out.append(f"<h2>{html.escape(heading(table.preset))}</h2>")
+        note = _sort_note(table) + _runs_note(runs, table.preset) + _fronts_note(runs, table.preset)
+        out.append(f'<p class="note">{html.escape(note)}</p>')
         out += _html_table(table, columns)
         preset_runs = _runs_of(runs, table.preset)
         if preset_runs is not None and len(preset_runs):
             out += _html_runs(preset_runs)
         out.append("</section>")
+    if claims is not None and len(claims):
+        out += ['<section id="claims"><h2>The paper\'s claims</h2>',
+                f'<p class="note">{html.escape(_CLAIMS_NOTE.replace("`", "").replace("*", ""))}</p>',
+                '<div class="scroll"><table class="claims"><thead><tr><th>claim</th><th>preset</th><th>verdict</th>'
+                "<th>evidence</th></tr></thead><tbody>"]
+        out += [f'<tr{_attr("data-claim", row.claim)}{_attr("data-verdict", row.verdict)}>'
+                f"<td>{html.escape(row.statement)} (fig. {html.escape(str(row.figure))})</td>"
+                f"<td>{html.escape(row.preset)}</td><td><strong>{html.escape(row.verdict)}</strong></td>"
+                f'<td class="evidence">{html.escape(row.evidence)}</td></tr>' for row in claims.itertuples(index=False)]
+        out += ["</tbody></table></div>", "</section>"]
     if figures:
         out.append('<section id="figures"><h2>Figures</h2>')
         for figure in figures:
@@ -548,6 +603,17 @@ def load_runs(path: Path) -> pd.DataFrame | None:
     return runs
 
 
+def load_claims(path: Path) -> pd.DataFrame | None:
+    """``claims.csv`` (``leaderboard.claims``), its columns checked, or ``None`` when there is none."""
+    if not path.exists():
+        return None
+    claims = pd.read_csv(path, dtype=str).fillna("")
+    missing = [c for c in CLAIM_COLUMNS if c not in claims.columns]
+    if missing:
+        raise ValueError(f"{path}: missing columns {missing}; expected {list(CLAIM_COLUMNS)}")
+    return claims
+
+
 def build(results_dir: str | os.PathLike = "leaderboard/results", markdown: str | os.PathLike = "LEADERBOARD.md",
           site: str | os.PathLike = "site", stamp: str | None = None) -> tuple[Path, Path]:
     """Write ``markdown`` and ``site/index.html`` (with ``site/figures/``) from ``results_dir``; returns their
@@ -559,6 +625,7 @@ def build(results_dir: str | os.PathLike = "leaderboard/results", markdown: str 
                                 "writes it")
     summary = load_summary(results_dir / "summary.csv")
     runs = load_runs(results_dir / "runs.csv")
+    claims = load_claims(results_dir / "claims.csv")
     tables, columns = tables_of(summary), columns_of(summary)
     figures = load_figures(results_dir / "figures")
 
@@ -567,7 +634,7 @@ def build(results_dir: str | os.PathLike = "leaderboard/results", markdown: str 
     md_figures = [(f.caption, _relative(results_dir / "figures" / f.name, markdown.parent)) for f in figures]
     page = site / "index.html"
     write_bytes_atomic(markdown, render_markdown(tables, columns, md_figures, shown,
-                                                 _relative(page, markdown.parent), runs, stamp).encode())
+                                                 _relative(page, markdown.parent), runs, stamp, claims).encode())
 
     site_figures = site / "figures"
     site_figures.mkdir(parents=True, exist_ok=True)
@@ -579,7 +646,8 @@ def build(results_dir: str | os.PathLike = "leaderboard/results", markdown: str 
         target = site_figures / figure.name
         if not target.exists() or target.read_bytes() != figure.data:
             write_bytes_atomic(target, figure.data)
-    write_bytes_atomic(page, render_html(tables, columns, figures, runs, results_dir.as_posix(), stamp).encode())
+    write_bytes_atomic(page, render_html(tables, columns, figures, runs, results_dir.as_posix(), stamp,
+                                         claims).encode())
     return markdown, page
 
 

@@ -42,13 +42,20 @@ def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.
 
 
 # -- the paper's figures, from the stored results (``leaderboard.score``) ---------------------------------------
+PAPER_PRESETS = {"c3": "fig3", "c4": "fig4", "c3-wholemap": "fig3", "c4-wholemap": "fig4"}
+"""The presets of the paper's figures 3 and 4, in both task families."""
+_CAPTIONS = {
+    "fig3_{}_refined.png": "Fig. 3 (left): {}, ores refined by the best team against frames, mean and 95 % band",
+    "fig3_{}_fronts.png": "Fig. 3 (right): {}, median Pareto fronts over seeds; every seed's points faded",
+    "fig4_{}_refined.png": "Fig. 4 (A): {}, MOI-IM's four sampling strategies and the baselines, ores refined",
+    "fig4_{}_fronts.png": "Fig. 4 (B): {}, median Pareto fronts over seeds; every seed's points faded",
+    "fig6_{}_lineage.png": "Fig. 6: {}, one island's NS-ES lineage (node size: descendants; colour: scalarised "
+                           "fitness)",
+}
 PAPER_FIGURES = {
-    "fig3_c3_refined.png": "Fig. 3 (left): c3, ores refined by the best team against frames, mean and 95 % band",
-    "fig3_c3_fronts.png": "Fig. 3 (right): c3, median Pareto fronts over seeds; every seed's points faded",
-    "fig4_c4_refined.png": "Fig. 4 (A): c4, MOI-IM's four sampling strategies and the baselines, ores refined",
-    "fig4_c4_fronts.png": "Fig. 4 (B): c4, median Pareto fronts over seeds; every seed's points faded",
-    "fig5_composition.png": "Fig. 5: final team composition mu by sampling strategy, mean over seeds",
-    "fig6_lineage.png": "Fig. 6: one island's NS-ES lineage (node size: descendants; colour: scalarised fitness)",
+    **{name.format(preset): caption.format(preset) for preset, fig in PAPER_PRESETS.items()
+       for name, caption in _CAPTIONS.items() if name.startswith(fig) or name.startswith("fig6")},
+    "fig5_composition.png": "Fig. 5: final team composition mu by sampling strategy and preset, mean over seeds",
 }
 """File name -> caption of the paper's figures :func:`paper_figures` writes."""
 
@@ -102,9 +109,21 @@ def median_front(fronts: pd.DataFrame) -> np.ndarray:
     return surface[np.argsort(surface[:, 0], kind="stable")]
 
 
-def plot_fronts(fronts: pd.DataFrame, title: str, path: Path) -> Path:
+def one_point_learners(fronts: pd.DataFrame) -> list[str]:
+    """The learners whose final front is one point on every seed: their median front is that point, and their
+    hypervolume scores one team, not a trade-off."""
+    sizes = fronts.groupby(["learner", "seed"]).size()
+    return sorted(learner for learner, per_seed in sizes.groupby(level="learner") if (per_seed == 1).all())
+
+
+def plot_fronts(fronts: pd.DataFrame, title: str, path: Path) -> Path | None:
+    """The median front of every learner with a front of more than one point on some seed; the others are
+    named on the figure. ``None`` (no figure) where every learner's front is one point on every seed."""
+    single = one_point_learners(fronts)
+    if set(single) == set(fronts["learner"]):
+        return None
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    for i, (learner, group) in enumerate(fronts.groupby("learner", sort=True)):
+    for i, (learner, group) in enumerate(fronts[~fronts["learner"].isin(single)].groupby("learner", sort=True)):
         ax.scatter(group["phi0_norm"], group["phi1_norm"], s=10, color=f"C{i}", alpha=0.2, linewidths=0)
         surface = median_front(group)
         ax.step(surface[:, 0], surface[:, 1], where="post", color=f"C{i}",
@@ -117,6 +136,9 @@ def plot_fronts(fronts: pd.DataFrame, title: str, path: Path) -> Path:
     ax.set_title(title, fontsize="medium")
     ax.grid(alpha=0.3)
     ax.legend(fontsize="x-small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    if single:
+        ax.text(0.0, -0.22, f"one point on every seed, not drawn: {', '.join(single)}", transform=ax.transAxes,
+                fontsize="x-small", va="top")
     return save_figure(fig, path)
 
 
@@ -186,35 +208,39 @@ def plot_lineage(lineage: pd.DataFrame, path: Path) -> Path:
 
 def paper_figures(results_dir: str | os.PathLike) -> list[Path]:
     """Figures 3 to 6 from the stored results (``runs.csv``, ``curves.csv``, ``fronts.csv``, ``lineage.csv`` of
-    ``results_dir``) into ``results_dir/figures``, and the curves of any other preset stored (``<preset>_refined.png``);
-    a figure whose data is not stored yet is skipped."""
+    ``results_dir``) into ``results_dir/figures``, for each preset of :data:`PAPER_PRESETS` stored (both task
+    families), and the curves of any other preset stored (``<preset>_refined.png``); a figure whose data is not
+    stored yet is skipped, and so is a fronts figure whose every learner's front is one point on every seed (the
+    page says so instead). A figure of these names left from earlier results is removed."""
     results_dir = Path(results_dir)
     out = results_dir / "figures"
     runs = pd.read_csv(results_dir / "runs.csv")
     curves = pd.read_csv(results_dir / "curves.csv")
     fronts = pd.read_csv(results_dir / "fronts.csv")
     lineage_path = results_dir / "lineage.csv"
-    lineage = pd.read_csv(lineage_path) if lineage_path.exists() else pd.DataFrame(columns=["learner"])
+    lineage = pd.read_csv(lineage_path) if lineage_path.exists() else pd.DataFrame(columns=["preset", "learner"])
     references = runs[runs["source"] == "reference"]
     written = []
     longer = curves["learner"].str.contains("@")  # runs past the main budget (score --label): a figure of their own
-    paper = {"c3": "fig3_c3", "c4": "fig4_c4"}
     for preset in sorted(set(curves["preset"])):
-        figure = paper.get(preset, preset)  # other presets: e.g. ladder rungs
+        figure = f"{PAPER_PRESETS[preset]}_{preset}" if preset in PAPER_PRESETS else preset
         for part, name in ((~longer, f"{figure}_refined.png"), (longer, f"{preset}_longer_runs_refined.png")):
             shown = curves[part & (curves["preset"] == preset)]
             if len(shown):
                 written.append(plot_curves(shown, references[references["preset"] == preset],
                                            f"{preset}: best team's refined fraction", out / name))
-    for preset, figure in paper.items():
         main_fronts = fronts[(fronts["preset"] == preset) & ~fronts["learner"].str.contains("@")]
-        if len(main_fronts):
-            written.append(plot_fronts(main_fronts, f"{preset}: final fronts", out / f"{figure}_fronts.png"))
+        if preset in PAPER_PRESETS and len(main_fronts):
+            drawn = plot_fronts(main_fronts, f"{preset}: final fronts", out / f"{figure}_fronts.png")
+            written += [drawn] if drawn is not None else []
+        trees = lineage[(lineage["preset"] == preset) & (lineage["learner"] == "moiim")]
+        if preset in PAPER_PRESETS and len(trees):
+            first = trees[trees["seed"] == trees["seed"].min()]
+            written.append(plot_lineage(first, out / f"fig6_{preset}_lineage.png"))
     moiim = curves[curves["learner"].str.startswith("moiim")]
     if "mu_rover" in curves and len(moiim.dropna(subset=["mu_rover"])):
         written.append(plot_composition(moiim, out / "fig5_composition.png"))
-    if len(lineage):
-        first = lineage.iloc[0]
-        one = lineage[(lineage[["preset", "learner", "seed"]] == first[["preset", "learner", "seed"]]).all(axis=1)]
-        written.append(plot_lineage(one, out / "fig6_lineage.png"))
+    for stale in sorted(out.glob("*.png")):  # a figure of these names that the stored results no longer give
+        if stale not in written and figure_caption(stale.name) != stale.name:
+            stale.unlink()
     return written

@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from leaderboard.claims import Results, claims_table
 from leaderboard.metrics import bootstrap_ci, cardinality, expected_action_variance, expected_utility, running_best
 from leaderboard.states import STATES_DIR, load_states
 from leaderboard.sweep import DONE, played_frames
@@ -265,7 +266,8 @@ def merge(stored: pd.DataFrame, new: pd.DataFrame, runs: pd.DataFrame) -> pd.Dat
 
 
 def write_results(scores: Scores, results_dir: str | Path = RESULTS_DIR) -> Scores:
-    """Merge ``scores`` into the CSVs of ``results_dir`` and rewrite ``summary.csv``; returns what is stored."""
+    """Merge ``scores`` into the CSVs of ``results_dir`` and rewrite ``summary.csv`` and ``claims.csv``
+    (``leaderboard.claims``); returns what is stored."""
     results_dir = Path(results_dir)
     repeated = scores.runs[scores.runs.duplicated(KEY, keep=False)]
     if len(repeated):
@@ -279,4 +281,6 @@ def write_results(scores: Scores, results_dir: str | Path = RESULTS_DIR) -> Scor
         write_csv_atomic(path, merged[name])
     stored = Scores(**merged)
     write_csv_atomic(results_dir / "summary.csv", summarise(stored.runs))
+    write_csv_atomic(results_dir / "claims.csv", claims_table(Results(stored.runs, stored.curves, stored.fronts,
+                                                                     stored.lineage)))
     return stored

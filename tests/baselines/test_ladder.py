@@ -31,3 +31,16 @@ def test_a_short_ladder_writes_its_table_and_figure_and_reuses_its_cache(tmp_pat
         monkeypatch.setattr(ladder, name, measured_again)
     ladder.main(argv)
     assert pd.read_csv(out).equals(table)
+
+
+def test_a_ladder_of_other_rungs_keeps_the_stored_rows_of_the_rungs_it_did_not_measure(tmp_path):
+    stored = pd.DataFrame({"rung": ["c3", "c3", "c4"], "method": ["planner", "reactive", "planner"],
+                           "per_seed": ["1.0 1.0", "0.0 0.5", "1.0 1.0"], "layout_seeds": ["0 1"] * 3})
+    stored.to_csv(tmp_path / "ladder.csv", index=False)
+    new = pd.DataFrame({"rung": ["c3-wholemap", "c4"], "method": ["reactive", "planner"],
+                        "per_seed": ["0.5 0.5", "0.9 1.0"], "layout_seeds": ["0 1"] * 2})
+    merged = ladder.keep_other_rungs(new, tmp_path / "ladder.csv")
+    assert merged[["rung", "method", "per_seed"]].values.tolist() == [
+        ["c3", "planner", "1.0 1.0"], ["c3", "reactive", "0.0 0.5"], ["c4", "planner", "0.9 1.0"],
+        ["c3-wholemap", "reactive", "0.5 0.5"]]  # c4 measured again replaces its rows; mining_env's preset order
+    assert ladder.keep_other_rungs(new, tmp_path / "none.csv").equals(new)

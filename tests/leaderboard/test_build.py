@@ -111,7 +111,9 @@ def test_markdown_tables_match_the_csv(built):
     text = markdown.read_text()
     summary = _summary(results)
     sections = re.split(r"^## ", text, flags=re.M)[1:]
-    tables = {s.split("\n", 1)[0]: [line for line in s.splitlines() if line.startswith("|")] for s in sections}
+    # a section's title is its preset and task family: "c3 (observation radius 10-14)"
+    tables = {s.split("\n", 1)[0].split(" (")[0]: [line for line in s.splitlines() if line.startswith("|")]
+              for s in sections}
     assert set(summary) <= set(tables)
     assert "Sorted by the best refined fraction at 1.5 M frames" in text  # c3
     assert "Sorted by the best refined fraction at 0.5 M frames" in text  # c4: mrl has no 1.0 or 1.5 M

@@ -4,7 +4,8 @@ import matplotlib.image
 import numpy as np
 import pandas as pd
 
-from leaderboard.figures import PAPER_FIGURES, median_front, paper_figures, plot_lineage, plot_seeds
+from leaderboard.figures import (PAPER_FIGURES, median_front, one_point_learners, paper_figures, plot_lineage,
+                                 plot_seeds)
 from leaderboard.metrics import running_best
 from leaderboard.score import lineage_rows
 
@@ -52,24 +53,38 @@ def test_lineage_rows_count_descendants_and_keep_one_island():
 
 def test_paper_figures_from_stored_results(tmp_path):
     frames = np.arange(0, 100_001, 25_000)
+    presets = ("c3", "c4-wholemap")  # one of each figure and task family
     curves = pd.concat([pd.DataFrame({"preset": preset, "learner": learner, "seed": seed, "frames": frames,
                                       "best_refined": np.linspace(0, 0.1 * (seed + 1), len(frames)),
                                       "mu_rover": 0.5, "mu_excavator": 0.25, "mu_refiner": 0.25})
-                        for preset in ("c3", "c4") for learner in ("moiim", "nsga2", "nsga2@3M") for seed in (0, 1)
+                        for preset in presets for learner in ("moiim", "nsga2", "nsga2@3M") for seed in (0, 1)
                         if preset == "c3" or "@" not in learner])
     fronts = pd.concat([pd.DataFrame({"preset": preset, "learner": ["moiim"] * 3 + ["nsga2"] * 2,
                                       "seed": [0, 0, 1, 0, 1], "phi0_norm": [0.9, 0.2, 0.5, 0.3, 0.1],
-                                      "phi1_norm": [0.1, 0.8, 0.5, 0.3, 0.2]}) for preset in ("c3", "c4")])
-    runs = pd.DataFrame({"preset": ["c3", "c4"], "learner": "planner", "seed": 0, "best_refined_end": 1.0,
+                                      "phi1_norm": [0.1, 0.8, 0.5, 0.3, 0.2]}) for preset in presets])
+    runs = pd.DataFrame({"preset": list(presets), "learner": "planner", "seed": 0, "best_refined_end": 1.0,
                          "source": "reference"})
     lineage = pd.DataFrame({"preset": "c3", "learner": "moiim", "seed": 0, "island": 1, "id": [0, 1, 2],
                             "parent": [-1, 0, 0], "origin": ["init", "es", "es"], "generation": [0, 1, 2],
                             "descendants": [2, 0, 0], "fitness": [0.1, np.nan, 0.3]})
     for name, table in (("curves", curves), ("fronts", fronts), ("runs", runs), ("lineage", lineage)):
         table.to_csv(tmp_path / f"{name}.csv", index=False)
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "figures" / "fig3_c3-wholemap_fronts.png").write_bytes(b"left by earlier results")
+    (tmp_path / "figures" / "mine.png").write_bytes(b"not one of these figures")
     written = paper_figures(tmp_path)
-    assert sorted(p.name for p in written) == sorted([*PAPER_FIGURES, "c3_longer_runs_refined.png"])
+    assert sorted(p.name for p in written) == sorted([
+        "fig3_c3_refined.png", "fig3_c3_fronts.png", "fig6_c3_lineage.png", "c3_longer_runs_refined.png",
+        "fig4_c4-wholemap_refined.png", "fig4_c4-wholemap_fronts.png", "fig5_composition.png"])
+    assert {p.name for p in written} <= set(PAPER_FIGURES) | {"c3_longer_runs_refined.png"}
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in written)
+    assert sorted(p.name for p in (tmp_path / "figures").glob("*.png")) == sorted(
+        [p.name for p in written] + ["mine.png"])  # the stale figure of a known name is gone, the other kept
+
+    # fronts of one point on every seed: no fronts figure (the page names those learners)
+    fronts.groupby(["preset", "learner", "seed"]).head(1).to_csv(tmp_path / "fronts.csv", index=False)
+    assert not [p for p in paper_figures(tmp_path) if p.name.endswith("_fronts.png")]
+    assert one_point_learners(fronts[fronts["preset"] == "c3"]) == ["nsga2"]  # one point a seed; moiim: two on 0
 
 
 def test_median_front_is_what_half_of_the_seeds_attain():

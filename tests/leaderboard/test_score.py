@@ -118,7 +118,7 @@ def test_write_results_replaces_a_rescored_run_and_keeps_the_others(tmp_path, st
     assert stored.runs.set_index("seed")["best_refined_end"].to_dict() == {0: 0.5, 1: 0.75}
     assert len(stored.curves[stored.curves["seed"] == 1]) == 61  # the rescored run's curve, not twice
     assert pd.read_csv(results / "runs.csv")[KEY].values.tolist() == [["c3", "x", 0], ["c3", "x", 1]]
-    assert set(Scores.FILES) | {"summary"} == {p.stem for p in results.glob("*.csv")}
+    assert set(Scores.FILES) | {"summary", "claims"} == {p.stem for p in results.glob("*.csv")}
 
 
 def test_a_rescored_run_replaces_its_rows_in_every_table_even_where_it_now_has_none():
