@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
-	$(PIP) install --quiet -c constraints.txt -e ".[dev,render,ray]"
+	$(PIP) install --quiet -c constraints.txt -e ".[dev,render,ray,marl]"
 	touch $(STAMP)
 
 # A random team on c3 (last frame and episode GIF), then a short real MOI-IM training (a few minutes):

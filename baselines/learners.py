@@ -21,6 +21,7 @@ from typing import Any, Callable
 import pandas as pd
 
 from baselines.evolution import NSGA2Config, NSGA2Learner, SPEA2Config, SPEA2Learner
+from baselines.marl import IPPOLearner, MAPPOLearner, MARLConfig
 from baselines.moaim import MOAIMConfig, MOAIMLearner
 from baselines.mrl import MRLConfig, MRLLearner
 from baselines.search import RandomSearchLearner, RandomSearchRunConfig
@@ -94,6 +95,12 @@ LEARNERS: dict[str, LearnerSpec] = {
     "mrl": LearnerSpec(MRLLearner, MRLConfig, _defaults(MRLConfig),
                        "MRL: three islands, per-class softmax weights over them, PPO on fitness and utility "
                        "(spec 4.3)"),
+    "ippo": LearnerSpec(IPPOLearner, MARLConfig, _defaults(MARLConfig),
+                        "IPPO from BenchMARL (the marl extra): one policy and one critic per class, an experiment per "
+                        "weight over the objectives (spec 4.5)"),
+    "mappo": LearnerSpec(MAPPOLearner, MARLConfig, _defaults(MARLConfig),
+                         "MAPPO from BenchMARL (the marl extra): as ippo, each class's critic on the global state "
+                         "(spec 4.5)"),
     "random-search": LearnerSpec(RandomSearchLearner, RandomSearchRunConfig, _defaults(RandomSearchRunConfig),
                                  "fresh random teams, the best so far: the floor (spec 4.4)",
                                  whole_generations=False),

@@ -18,7 +18,7 @@ def test_moiim_learners_are_one_learner_class_under_the_paper_and_tuned_presets(
         assert LEARNERS["moiim-tuned"].preset(env_preset) == PRESETS[f"tuned-{env_preset}"]
         assert LEARNERS["moiim-chebyshev"].preset(env_preset) == \
             PRESETS[f"paper-{env_preset}"].replace(sampling="chebyshev")
-    assert ALGORITHMS == ("moiim", "nsga2", "spea2", "moaim", "mrl", "random-search")
+    assert ALGORITHMS == ("moiim", "nsga2", "spea2", "moaim", "mrl", "ippo", "mappo", "random-search")
     assert config_class("moiim") is TrainConfig and config_class("nsga2") is NSGA2Config
 
 

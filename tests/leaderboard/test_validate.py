@@ -142,7 +142,7 @@ def test_config_json_must_be_a_json_object(baseline, text, message):
 def test_an_unknown_algorithm_is_refused(baseline):
     edit_config(baseline, algorithm="ppo")
     with refused(baseline, re.escape("config.json field 'algorithm' is 'ppo'; expected one of moiim, nsga2, spea2, "
-                                     "moaim, mrl, random-search")):
+                                     "moaim, mrl, ippo, mappo, random-search")):
         validate_run(baseline)
 
 

@@ -1,0 +1,318 @@
+"""IPPO and MAPPO from BenchMARL (spec 4.5): deep multi-agent RL with one policy network per class, on the batched
+engine, across the objectives (needs the ``marl`` extra: BenchMARL and TorchRL).
+
+A run is a sweep of weight vectors ``w`` over the normalised objectives (``MARLConfig.weights``, five by default,
+as MOMAland's MOMAPPO sweeps them): for each, one BenchMARL ``Experiment`` (``IppoConfig`` or ``MappoConfig``, its
+``benchmarl.algorithms`` defaults but where a field of ``MARLConfig`` says otherwise) learns on
+``mining_env.torchrl_env.MiningTorchRLEnv``, whose team reward per step is ``w . dPhi_norm`` (plus
+``utility_coef`` times each agent's class utility, off by default). Every class is one BenchMARL group whose agents
+share one policy (``share_policy_params``) and one critic; MAPPO's critic reads the global state (every agent's
+and ore's position, the ores' stages, the step), IPPO's each agent's observation.
+
+One generation (a ``metrics.csv`` row) is one BenchMARL iteration of every weight's experiment in turn: collect
+``n_envs`` whole episodes with the stochastic policies, then ``ppo_epochs`` passes of PPO over them in
+``minibatches`` minibatches per class, as BenchMARL's own loop does (``Experiment._collection_loop``, whose body
+this module runs one iteration at a time so that the run layer can checkpoint between them). Then each weight's
+deterministic team (every agent plays ``tanh`` of its policy's mean: the spec 2 actor, 20 -> 64 -> 64 -> 64 -> 3,
+ReLU, whose weights ``actor_vectors`` reads out of BenchMARL's network) plays one episode on the run's layout
+through ``moiim.evaluation.TeamEvaluator``; the front is the non-dominated set of every team so evaluated, with
+their weights, so that a leaderboard can replay it.
+
+Frames: every env step of every weight's experiment (``n_envs * T`` per weight and generation) and of the
+evaluation episodes (``T`` per weight and generation): a run of 1.5 M frames with five weights gives each about
+300 k.
+
+Randomness: each experiment is built under ``seed * 100 + its weight's index`` (BenchMARL seeds the global
+generators), and every later draw (actions, minibatches) comes from the global generators, whose states a
+checkpoint holds with every network, Adam state and minibatch sampler: a resumed run continues bit for bit. Each iteration collects
+whole episodes, so a checkpoint falls between episodes and a resumed collector starts from a reset.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import random
+import tempfile
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+from torch import nn
+
+from mining_env.config import CLASS_NAMES, layout_for_seed
+from moiim.evaluation import TeamEvaluator
+from moiim.policy import HIDDEN_SIZES, n_parameters
+from moiim.run.config import RunConfig, check_number, check_probability
+from moiim.run.directory import front_outputs
+from moiim.run.fronts import front_indices, hypervolume
+from moiim.validation import check, is_int
+
+WEIGHTS = ((1.0, 0.0), (0.75, 0.25), (0.5, 0.5), (0.25, 0.75), (0.0, 1.0))
+"""The default sweep of weights over the normalised objectives ``(phi_0, phi_1)``."""
+
+
+@dataclass(frozen=True)
+class MARLConfig(RunConfig):
+    """A run of IPPO or MAPPO over a sweep of weights (spec 4.5). Two runs with equal configs write equal files."""
+
+    weights: tuple[tuple[float, float], ...] = WEIGHTS
+    """The weight vectors over the normalised objectives, one experiment each; the reward is ``w . dPhi_norm``."""
+    utility_coef: float = 0.0
+    """Weight of each agent's class utility (eq. 9) added to its reward: a shaping term, off by default. [A]"""
+    n_envs: int = 128
+    """Episodes collected per iteration of each weight's experiment (``on_policy_n_envs_per_worker``). [A]"""
+    ppo_epochs: int = 4
+    """Passes of PPO over each iteration's episodes (``on_policy_n_minibatch_iters``). [A]"""
+    minibatches: int = 4
+    """Minibatches per pass (``on_policy_minibatch_size`` is the iteration's frames over this). [A]"""
+    lr: float = 3e-4
+    """Adam's step size (BenchMARL's default, 5e-5, learns nothing here in 1.5 M frames). [A]"""
+    gamma: float = 0.99
+    """Discount (BenchMARL's default)."""
+    gae_lambda: float = 0.9
+    """GAE's lambda (BenchMARL's default)."""
+    clip_epsilon: float = 0.2
+    """PPO's clipping (BenchMARL's default)."""
+    entropy_coef: float = 0.0
+    """Entropy bonus (BenchMARL's default)."""
+    critic_hidden: tuple[int, ...] = (64, 64, 64)
+    """The critic MLP's hidden widths (ReLU), one per class. [A]"""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        owner = type(self).__name__
+        try:
+            weights = tuple((float(a), float(b)) for a, b in self.weights)
+        except (TypeError, ValueError):
+            weights = ()
+        check(owner, "weights", self.weights, len(weights) >= 1 and all(
+            np.isfinite(w).all() and min(w) >= 0 and sum(w) > 0 for w in weights),
+              "expected one or more pairs of weights >= 0 with a positive sum, e.g. ((0.5, 0.5),)")
+        object.__setattr__(self, "weights", weights)
+        for name in ("n_envs", "ppo_epochs", "minibatches"):
+            value = getattr(self, name)
+            check(owner, name, value, is_int(value) and value >= 1, "expected an integer >= 1")
+        check(owner, "minibatches", self.minibatches, self.minibatches <= self.n_envs * self.env_config().max_steps,
+              "expected at most one minibatch per frame of an iteration")
+        check_number(owner, "lr", self.lr, 0.0)
+        check_number(owner, "utility_coef", self.utility_coef, 0.0, strict=False)
+        check_number(owner, "entropy_coef", self.entropy_coef, 0.0, strict=False)
+        check_number(owner, "clip_epsilon", self.clip_epsilon, 0.0)
+        check_probability(owner, "gamma", self.gamma)
+        check_probability(owner, "gae_lambda", self.gae_lambda)
+        hidden = tuple(self.critic_hidden)
+        check(owner, "critic_hidden", self.critic_hidden, len(hidden) >= 1 and all(is_int(h) and h >= 1
+                                                                                   for h in hidden),
+              "expected one or more layer widths >= 1")
+        object.__setattr__(self, "critic_hidden", hidden)
+
+    @property
+    def frames_per_generation(self) -> int:
+        steps = self.env_config().max_steps
+        return len(self.weights) * (self.n_envs + 1) * steps
+
+
+def actor_vectors(experiment) -> dict[str, torch.Tensor]:
+    """Per class group, the flat ``moiim.policy`` vector of the deterministic actor of its shared policy: the MLP's
+    layers as they are, the last one's first half (the Gaussian's mean; ``tanh`` of it is BenchMARL's
+    deterministic action)."""
+    vectors = {}
+    for group, loss in experiment.losses.items():
+        params = loss.actor_network_params.flatten_keys()
+        layers = sorted({key.rsplit(".", 1)[0] for key in params.keys()}, key=lambda k: int(k.rsplit(".", 1)[1]))
+        parts = []
+        for i, layer in enumerate(layers):
+            weight, bias = params[f"{layer}.weight"].detach(), params[f"{layer}.bias"].detach()
+            if i == len(layers) - 1:
+                weight, bias = weight[:weight.shape[0] // 2], bias[:bias.shape[0] // 2]
+            parts += [weight.reshape(-1), bias]
+        vectors[group] = torch.cat(parts).to(torch.float32)
+        if vectors[group].shape != (n_parameters(),):
+            raise RuntimeError(f"BenchMARL's policy of {group} has {vectors[group].numel()} parameters; the "
+                               f"actor of spec 2 has {n_parameters()}")
+    return vectors
+
+
+class _MARLLearner:
+    """The run-layer learner over one BenchMARL experiment per weight (module docstring)."""
+
+    ALGORITHM = ""
+    CHECKPOINT_FORMAT = 1
+    algorithm_config: Any = None
+
+    def __init__(self, config: MARLConfig):
+        from benchmarl.experiment import Experiment, ExperimentConfig
+        from benchmarl.models.mlp import MlpConfig
+
+        from baselines.marl_task import CooperativeMiningTask
+
+        logging.getLogger("torchrl").setLevel(logging.WARNING)  # one line per replay buffer it makes, else
+
+        self.config = config
+        self.env = config.env_config()
+        self.layout = layout_for_seed(self.env)
+        self.evaluator = TeamEvaluator(self.env, self.layout, torch.device(config.device))
+        self.classes = np.asarray(self.layout.agent_classes, dtype=np.int64)
+        self._scratch = tempfile.TemporaryDirectory(prefix="benchmarl-")  # BenchMARL's own files, not the run's
+        steps = self.env.max_steps
+        frames = config.n_envs * steps
+        settings = ExperimentConfig.get_from_yaml()
+        settings.__dict__.update(
+            sampling_device=config.device, train_device=config.device, buffer_device=config.device,
+            share_policy_params=True, prefer_continuous_actions=True, gamma=config.gamma, lr=config.lr,
+            on_policy_collected_frames_per_batch=frames, on_policy_n_envs_per_worker=config.n_envs,
+            on_policy_n_minibatch_iters=config.ppo_epochs, on_policy_minibatch_size=frames // config.minibatches,
+            max_n_frames=None, max_n_iters=2 ** 31, evaluation=False, render=False, loggers=[], create_json=False,
+            save_folder=self._scratch.name, checkpoint_interval=0, checkpoint_at_end=False)
+        algorithm = self.algorithm_config.get_from_yaml()
+        algorithm.__dict__.update(clip_epsilon=config.clip_epsilon, entropy_coef=config.entropy_coef,
+                                  lmbda=config.gae_lambda)
+        actor = MlpConfig(num_cells=list(HIDDEN_SIZES), activation_class=nn.ReLU, layer_class=nn.Linear)
+        critic = MlpConfig(num_cells=list(config.critic_hidden), activation_class=nn.ReLU, layer_class=nn.Linear)
+        self.experiments = [
+            Experiment(task=CooperativeMiningTask.of(self.env, self.layout, w, config.utility_coef),
+                       algorithm_config=algorithm,
+                       model_config=copy.deepcopy(actor), critic_model_config=copy.deepcopy(critic),
+                       seed=config.seed * 100 + i, config=copy.deepcopy(settings))
+            for i, w in enumerate(config.weights)]
+        self._batches = [iter(experiment.collector) for experiment in self.experiments]
+        self.generation = 0
+        self.frames = 0
+        self.returns = np.full(len(config.weights), np.nan)
+        self.current = np.zeros(len(config.weights))  # each weight's deterministic team's refined fraction
+        self.front = {"team": np.empty(0, dtype=np.int64), "phi": np.empty((0, 2)), "phi_normalised": np.empty((0, 2)),
+                      "refined_fraction": np.empty(0), "vectors": torch.empty(0, self.layout.n_agents, n_parameters())}
+        self.best = np.zeros(3)  # refined fraction, phi0_norm, phi1_norm: the best of every team evaluated
+
+    # -- the run ------------------------------------------------------------------------------------------------
+    def start(self) -> None:
+        self.step()
+
+    def step(self) -> None:
+        for i, experiment in enumerate(self.experiments):
+            self.returns[i] = self._iteration(experiment, self._batches[i])
+        teams = torch.stack([self.team_vectors(experiment) for experiment in self.experiments])  # (W, S, D)
+        evaluation = self.evaluator.evaluate(np.tile(self.classes, (len(teams), 1)), teams.reshape(-1, n_parameters()))
+        self.frames += len(self.experiments) * self.config.n_envs * self.env.max_steps + evaluation.frames
+        self.current = evaluation.refined_fraction
+        self.best = np.maximum(self.best, [evaluation.refined_fraction.max(), *evaluation.phi_normalised.max(axis=0)])
+        played = self.generation * len(teams) + np.arange(len(teams))  # every evaluated team's number
+        merged = {"team": np.concatenate([self.front["team"], played]),
+                  "phi": np.vstack([self.front["phi"], evaluation.phi]),
+                  "phi_normalised": np.vstack([self.front["phi_normalised"], evaluation.phi_normalised]),
+                  "refined_fraction": np.concatenate([self.front["refined_fraction"], evaluation.refined_fraction]),
+                  "vectors": torch.cat([self.front["vectors"], teams])}
+        keep = front_indices(merged["phi_normalised"])
+        self.front = {name: value[keep] for name, value in merged.items()}
+        self.generation += 1
+
+    @staticmethod
+    def _iteration(experiment, batches) -> float:
+        """One iteration of BenchMARL's ``Experiment._collection_loop``: collect, then train every group; returns
+        the mean team return of the episodes collected (the reward summed over an episode, one agent's)."""
+        batch = next(batches)
+        experiment.total_frames += batch.numel()
+        batch = batch.detach()
+        config, on_policy = experiment.config, experiment.on_policy
+        for group in experiment.train_group_map:
+            group_batch = batch.exclude(*experiment._get_excluded_keys(group)).to(config.train_device)
+            group_batch = experiment.algorithm.process_batch(group, group_batch).reshape(-1)
+            buffer = experiment.replay_buffers[group]
+            buffer.extend(group_batch.to(buffer.storage.device))
+            for _ in range(config.n_optimizer_steps(on_policy)):
+                for _ in range(-(-config.train_batch_size(on_policy) // config.train_minibatch_size(on_policy))):
+                    experiment._optimizer_loop(group)
+        experiment.collector.update_policy_weights_()
+        experiment.n_iters_performed += 1
+        group = next(iter(experiment.group_map))
+        done = batch.get(("next", "done")).squeeze(-1)
+        episode = batch.get(("next", group, "episode_reward"))[..., 0, 0]  # the team reward: any agent's
+        return float(episode[done].mean())
+
+    def team_vectors(self, experiment) -> torch.Tensor:
+        """``(S, D)``: each slot of the run's team plays its class's deterministic actor."""
+        vectors = actor_vectors(experiment)
+        return torch.stack([vectors[CLASS_NAMES[c]] for c in self.classes])
+
+    def metrics_row(self) -> dict[str, Any]:
+        points = self.front["phi_normalised"]
+        row = {"best_refined_fraction": float(self.best[0]), "mean_refined_fraction": float(self.current.mean()),
+               "hypervolume": hypervolume(points), "best_phi0_normalised": float(self.best[1]),
+               "best_phi1_normalised": float(self.best[2]), "front_size": len(points)}
+        for i in range(len(self.experiments)):
+            row[f"refined_w{i}"] = float(self.current[i])
+            row[f"return_w{i}"] = float(self.returns[i])
+        return row
+
+    def pareto_front(self) -> tuple[pd.DataFrame, dict]:
+        """The non-dominated teams of every team evaluated (one per distinct point), by the first objective."""
+        n = len(self.front["phi"])
+        return front_outputs(self.front["phi"], self.front["phi_normalised"], self.front["refined_fraction"],
+                             np.tile(self.classes, (n, 1)), self.front["vectors"], teams=self.front["team"])
+
+    # -- checkpoints --------------------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        kind, keys, position, has_gauss, cached = np.random.get_state()
+        return {
+            "experiments": [{"losses": {g: loss.state_dict() for g, loss in e.losses.items()},
+                             "optimizers": {g: {name: opt.state_dict() for name, opt in optimizers.items()}
+                                            for g, optimizers in e.optimizers.items()},
+                             # where each minibatch sampler is in its permutation (the next one draws differently)
+                             "samplers": {g: buffer.sampler.state_dict() for g, buffer in e.replay_buffers.items()},
+                             "total_frames": e.total_frames, "n_iters_performed": e.n_iters_performed}
+                            for e in self.experiments],
+            "torch_rng": torch.get_rng_state(),
+            "numpy_rng": {"keys": torch.from_numpy(keys.astype(np.int64)), "position": int(position),
+                          "has_gauss": int(has_gauss), "cached": float(cached), "kind": kind},
+            "python_rng": list(random.getstate()[1]),
+            "returns": torch.from_numpy(self.returns.copy()), "current": torch.from_numpy(self.current.copy()),
+            "best": torch.from_numpy(self.best.copy()),
+            "front": {name: value.clone() if isinstance(value, torch.Tensor) else torch.from_numpy(value.copy())
+                      for name, value in self.front.items()},
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for experiment, saved in zip(self.experiments, state["experiments"]):
+            for group, loss in experiment.losses.items():
+                loss.load_state_dict(saved["losses"][group])
+                for name, optimizer in experiment.optimizers[group].items():
+                    optimizer.load_state_dict(saved["optimizers"][group][name])
+                experiment.replay_buffers[group].sampler.load_state_dict(saved["samplers"][group])
+            experiment.total_frames, experiment.n_iters_performed = saved["total_frames"], saved["n_iters_performed"]
+            experiment.collector.update_policy_weights_()
+        torch.set_rng_state(state["torch_rng"])
+        rng = state["numpy_rng"]
+        np.random.set_state((rng["kind"], rng["keys"].numpy().astype(np.uint32), rng["position"], rng["has_gauss"],
+                             rng["cached"]))
+        random.setstate((3, tuple(state["python_rng"]), None))
+        self.returns, self.current = state["returns"].numpy().copy(), state["current"].numpy().copy()
+        self.best = state["best"].numpy().copy()
+        self.front = {name: value.clone() if name == "vectors" else value.numpy().copy()
+                      for name, value in state["front"].items()}
+
+
+class IPPOLearner(_MARLLearner):
+    """BenchMARL's IPPO: each class's critic reads its agents' own observations."""
+
+    ALGORITHM = "ippo"
+
+    @property
+    def algorithm_config(self):
+        from benchmarl.algorithms import IppoConfig
+
+        return IppoConfig
+
+
+class MAPPOLearner(_MARLLearner):
+    """BenchMARL's MAPPO: each class's critic reads the global state (``MiningTorchRLEnv.state``)."""
+
+    ALGORITHM = "mappo"
+
+    @property
+    def algorithm_config(self):
+        from benchmarl.algorithms import MappoConfig
+
+        return MappoConfig

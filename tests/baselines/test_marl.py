@@ -1,0 +1,90 @@
+"""baselines.marl: BenchMARL's IPPO and MAPPO as learners of the run layer: their deterministic actors are the spec 2
+actor, a tiny seeded run writes a run directory the leaderboard validates, and a killed run resumes bit for bit."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+pytest.importorskip("benchmarl", reason="the marl extra (pip install -e '.[marl]')")
+
+from baselines.learners import LEARNERS  # noqa: E402
+from baselines.marl import actor_vectors  # noqa: E402
+from leaderboard.validate import validate_run  # noqa: E402
+from moiim.policy import PolicyStack  # noqa: E402
+from moiim.run.directory import METRIC_COLUMNS, config_json  # noqa: E402
+from moiim.run.loop import train  # noqa: E402
+from moiim.run.storage import write_json_atomic  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+CLI_ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+TINY = dict(n_envs=4, weights=((0.5, 0.5), (1.0, 0.0)), checkpoint_every=1)
+GENERATION = 2 * (4 + 1) * 50  # two weights, 4 training episodes and one evaluation episode each
+
+
+def tiny(name, **changes):
+    return LEARNERS[name].preset("c1", **{**TINY, **changes})
+
+
+@pytest.mark.parametrize("name", ["ippo", "mappo"])
+def test_the_deterministic_actor_is_benchmarls_policy_mean_through_tanh(name):
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    learner = LEARNERS[name].learner(tiny(name, total_frames=GENERATION))
+    experiment = learner.experiments[0]
+    observation = experiment.test_env.reset()
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        acted = experiment.policy(observation.clone())
+    for group, vector in actor_vectors(experiment).items():
+        obs = observation[group, "observation"]  # (episodes, agents, 20)
+        ours = PolicyStack.from_vectors(vector[None])(obs.reshape(1, -1, 20)).reshape(acted[group, "action"].shape)
+        np.testing.assert_allclose(ours.numpy(), acted[group, "action"].numpy(), atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["ippo", "mappo"])
+def test_a_tiny_run_writes_a_run_directory_that_the_leaderboard_validates(tmp_path, name):
+    metrics = train(LEARNERS[name].learner, tiny(name, total_frames=2 * GENERATION), tmp_path, progress=False)
+    assert metrics["frames"].tolist() == [GENERATION, 2 * GENERATION]
+    assert tuple(metrics.columns[:len(METRIC_COLUMNS)]) == METRIC_COLUMNS
+    assert {"refined_w0", "return_w0", "refined_w1", "return_w1"} <= set(metrics.columns)
+    validated = validate_run(tmp_path)
+    assert (validated.algorithm, validated.env_preset, validated.frames) == (name, "c1", 2 * GENERATION)
+    teams = torch.load(tmp_path / "pareto_teams.pt", weights_only=True)
+    front = pd.read_csv(tmp_path / "pareto_front.csv")
+    assert teams["vectors"].shape[:2] == (len(front), 6)
+    # every slot of a class plays that class's one policy
+    for vectors, classes in zip(teams["vectors"], teams["classes"]):
+        for c in range(3):
+            rows = vectors[classes == c]
+            assert (rows == rows[0]).all()
+    assert not list(tmp_path.glob("*.pkl")) and not (tmp_path / "benchmarl").exists()
+
+
+def test_a_killed_run_resumes_to_the_uninterrupted_runs_files(tmp_path):
+    config = tiny("ippo", total_frames=12 * GENERATION)
+    reference = train(LEARNERS["ippo"].learner, config, tmp_path / "reference", progress=False)
+    killed = tmp_path / "killed"
+    write_json_atomic(killed / "config.json", config_json("ippo", config))
+    command = [sys.executable, "-m", "baselines", "train", "ippo", "--out", str(killed), "--resume", "--quiet"]
+    process = subprocess.Popen(command, env=CLI_ENV, cwd=ROOT)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and process.poll() is None:
+        if (killed / "metrics.csv").exists() and len(pd.read_csv(killed / "metrics.csv")) >= 3:
+            break
+        time.sleep(0.05)
+    assert process.poll() is None, "the run ended before it could be killed"
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert len(pd.read_csv(killed / "metrics.csv")) < len(reference)
+    subprocess.run(command, env=CLI_ENV, cwd=ROOT, check=True, timeout=600, capture_output=True)
+    resumed = pd.read_csv(killed / "metrics.csv")
+    pd.testing.assert_frame_equal(resumed.drop(columns="wall_seconds"), reference.drop(columns="wall_seconds"),
+                                  check_dtype=False)
+    assert (killed / "pareto_front.csv").read_bytes() == (tmp_path / "reference" / "pareto_front.csv").read_bytes()
