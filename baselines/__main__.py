@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
                                   extra=_mu_changes(run, args, args.learner),
                                   extra_fields=("mu", "mu_from") if spec.has_mu else ())
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    metrics = spec.train(config, args.out, resume=args.resume, progress=not args.quiet)
+    metrics = cli.train_or_exit(run, spec.learner, config, args)
     ends = "a run ends at a whole generation" if spec.whole_generations else "whole episodes"
     print(cli.report(args.out, args.learner, metrics, config, ends))
     return 0

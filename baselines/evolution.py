@@ -202,13 +202,16 @@ class Evolution:
         return row
 
     def pareto_front(self) -> tuple[pd.DataFrame, dict]:
-        """The population's non-dominated teams (one per distinct point), their classes and weights."""
+        """The population's non-dominated teams (one per distinct point), their classes and weights; and its best
+        team."""
         values = self._population()
         on_front = front_indices(values["phi_normalised"])
-        genomes = torch.from_numpy(self.algorithm.pop.get("X")[on_front])
+        genomes = torch.from_numpy(self.algorithm.pop.get("X"))
+        best = int(np.argmax(values["refined_fraction"]))
         return front_outputs(values["phi"][on_front], values["phi_normalised"][on_front],
                              values["refined_fraction"][on_front], np.tile(self.classes, (len(on_front), 1)),
-                             genomes.reshape(len(on_front), self.team_size, -1), teams=on_front)
+                             genomes[on_front].reshape(len(on_front), self.team_size, -1),
+                             (self.classes, genomes[best].reshape(self.team_size, -1)), teams=on_front)
 
     # -- checkpoints --------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

@@ -121,13 +121,3 @@ def config_class(algorithm: str) -> type:
         if spec.algorithm == algorithm:
             return spec.config
     raise ValueError(f"algorithm={algorithm!r} is unknown; expected one of {', '.join(ALGORITHMS)}")
-
-
-def learner_of(algorithm: str, config: RunConfig) -> str | None:
-    """The learner whose runs on ``config``'s environment preset are ``config`` but for seed, device and budget
-    (``RunConfig.learner_fields``), or ``None``: a variant none of them is (an ablation's, a ``--mu``'s)."""
-    fields = config.learner_fields()
-    for name, spec in LEARNERS.items():
-        if spec.algorithm == algorithm and spec.preset(config.env_preset).learner_fields() == fields:
-            return name
-    return None

@@ -78,6 +78,9 @@ class MARLConfig(RunConfig):
     """PPO's clipping (BenchMARL's default)."""
     entropy_coef: float = 0.0
     """Entropy bonus (BenchMARL's default)."""
+    max_grad_norm: float = 0.5
+    """Gradients are clipped to this norm (``clip_grad_val``; BenchMARL's default, 5, let the policy's weights
+    reach NaN within 1 M frames on ``c1-wholemap`` at this ``lr``; 0.5 is CleanRL's and SB3's PPO default). [A]"""
     critic_hidden: tuple[int, ...] = (64, 64, 64)
     """The critic MLP's hidden widths (ReLU), one per class. [A]"""
 
@@ -101,6 +104,7 @@ class MARLConfig(RunConfig):
         check_number(owner, "utility_coef", self.utility_coef, 0.0, strict=False)
         check_number(owner, "entropy_coef", self.entropy_coef, 0.0, strict=False)
         check_number(owner, "clip_epsilon", self.clip_epsilon, 0.0)
+        check_number(owner, "max_grad_norm", self.max_grad_norm, 0.0)
         check_probability(owner, "gamma", self.gamma)
         check_probability(owner, "gae_lambda", self.gae_lambda)
         hidden = tuple(self.critic_hidden)
@@ -163,6 +167,7 @@ class _MARLLearner:
         settings.__dict__.update(
             sampling_device=config.device, train_device=config.device, buffer_device=config.device,
             share_policy_params=True, prefer_continuous_actions=True, gamma=config.gamma, lr=config.lr,
+            clip_grad_norm=True, clip_grad_val=config.max_grad_norm,
             on_policy_collected_frames_per_batch=frames, on_policy_n_envs_per_worker=config.n_envs,
             on_policy_n_minibatch_iters=config.ppo_epochs, on_policy_minibatch_size=frames // config.minibatches,
             max_n_frames=None, max_n_iters=2 ** 31, evaluation=False, render=False, loggers=[], create_json=False,
@@ -186,6 +191,7 @@ class _MARLLearner:
         self.front = {"team": np.empty(0, dtype=np.int64), "phi": np.empty((0, 2)), "phi_normalised": np.empty((0, 2)),
                       "refined_fraction": np.empty(0), "vectors": torch.empty(0, self.layout.n_agents, n_parameters())}
         self.best = np.zeros(3)  # refined fraction, phi0_norm, phi1_norm: the best of every team evaluated
+        self.best_team = torch.empty(0)  # (S, D): the team behind best[0], the first to reach it
 
     # -- the run ------------------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -198,6 +204,9 @@ class _MARLLearner:
         evaluation = self.evaluator.evaluate(np.tile(self.classes, (len(teams), 1)), teams.reshape(-1, n_parameters()))
         self.frames += len(self.experiments) * self.config.n_envs * self.env.max_steps + evaluation.frames
         self.current = evaluation.refined_fraction
+        top = int(np.argmax(evaluation.refined_fraction))
+        if evaluation.refined_fraction[top] > self.best[0] or not len(self.best_team):
+            self.best_team = teams[top].clone()
         self.best = np.maximum(self.best, [evaluation.refined_fraction.max(), *evaluation.phi_normalised.max(axis=0)])
         played = self.generation * len(teams) + np.arange(len(teams))  # every evaluated team's number
         merged = {"team": np.concatenate([self.front["team"], played]),
@@ -251,7 +260,8 @@ class _MARLLearner:
         """The non-dominated teams of every team evaluated (one per distinct point), by the first objective."""
         n = len(self.front["phi"])
         return front_outputs(self.front["phi"], self.front["phi_normalised"], self.front["refined_fraction"],
-                             np.tile(self.classes, (n, 1)), self.front["vectors"], teams=self.front["team"])
+                             np.tile(self.classes, (n, 1)), self.front["vectors"], (self.classes, self.best_team),
+                             teams=self.front["team"])
 
     # -- checkpoints --------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -269,7 +279,7 @@ class _MARLLearner:
                           "has_gauss": int(has_gauss), "cached": float(cached), "kind": kind},
             "python_rng": list(random.getstate()[1]),
             "returns": torch.from_numpy(self.returns.copy()), "current": torch.from_numpy(self.current.copy()),
-            "best": torch.from_numpy(self.best.copy()),
+            "best": torch.from_numpy(self.best.copy()), "best_team": self.best_team.clone(),
             "front": {name: value.clone() if isinstance(value, torch.Tensor) else torch.from_numpy(value.copy())
                       for name, value in self.front.items()},
         }
@@ -290,6 +300,7 @@ class _MARLLearner:
         random.setstate((3, tuple(state["python_rng"]), None))
         self.returns, self.current = state["returns"].numpy().copy(), state["current"].numpy().copy()
         self.best = state["best"].numpy().copy()
+        self.best_team = state["best_team"].clone()
         self.front = {name: value.clone() if name == "vectors" else value.numpy().copy()
                       for name, value in state["front"].items()}
 

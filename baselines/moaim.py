@@ -298,13 +298,14 @@ class MOAIMLearner:
         return row
 
     def pareto_front(self) -> tuple[pd.DataFrame, dict]:
-        """The non-dominated teams of every mainland's last evaluation (one per distinct point)."""
+        """The non-dominated teams of every mainland's last evaluation (one per distinct point), and its best team."""
         teams = Teams.concatenate(self.evaluated)
         on_front = front_indices(self.last["phi_normalised"])
         vectors = self.registry.vectors(teams.ids[on_front].reshape(-1)).reshape(len(on_front), teams.team_size, -1)
+        best = int(np.argmax(self.last["refined_fraction"]))
         return front_outputs(self.last["phi"][on_front], self.last["phi_normalised"][on_front],
                              self.last["refined_fraction"][on_front], teams.classes[on_front], vectors,
-                             teams=on_front)
+                             (teams.classes[best], self.registry.vectors(teams.ids[best])), teams=on_front)
 
     def write_files(self, out: Path, final: bool) -> None:
         """MO-AIM's own file: ``lineage.csv`` at the end of a run."""

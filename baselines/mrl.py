@@ -278,8 +278,11 @@ class MRLLearner:
     def pareto_front(self) -> tuple[pd.DataFrame, dict]:
         """The non-dominated island teams of every step so far (one per distinct point), by the first objective."""
         n = len(self.front["phi"])
+        best = int(np.argmax(self.last["refined_fraction"]))  # the best island's team of the last report
+        best_team = self._island_teams().reshape(self.config.n_islands, len(self.classes), -1)[best]
         return front_outputs(self.front["phi"], self.front["phi_normalised"], self.front["refined_fraction"],
-                             np.tile(self.classes, (n, 1)), self.front["vectors"], teams=self.front["team"])
+                             np.tile(self.classes, (n, 1)), self.front["vectors"], (self.classes, best_team),
+                             teams=self.front["team"])
 
     # -- checkpoints ------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

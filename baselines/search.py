@@ -7,8 +7,8 @@ order (``random_vectors(batch * S, ...)`` per batch of ``batch_size`` teams, one
 class and team with ``shared_class_policy``), the last batch cut to the teams that fit, so that a run uses
 ``floor(total_frames / T) * T`` frames exactly. Its rows equal ``random_search``'s curve (a test checks it).
 
-The search's state is the generator, the counters, the best values so far and the front of every team played
-so far (their Phi and weights): a checkpoint holds all of it. Extending a finished run (``--resume`` with more
+The search's state is the generator, the counters, the best values so far, the best team so far and the front of
+every team played so far (their Phi and weights): a checkpoint holds all of it. Extending a finished run (``--resume`` with more
 ``--frames``) continues the generator where it stopped; its batches then split differently from a run given the
 larger budget at the start, so the two are different (equally random) searches.
 
@@ -68,7 +68,8 @@ class RandomSearchRunConfig(RunConfig):
 
 class RandomSearchLearner:
     ALGORITHM = "random-search"
-    CHECKPOINT_FORMAT = 1
+    CHECKPOINT_FORMAT = 2
+    """2: the best team's weights."""
 
     def __init__(self, config: RandomSearchRunConfig):
         self.config = config
@@ -83,6 +84,7 @@ class RandomSearchLearner:
         self.teams = 0
         self.best = np.zeros(3)  # refined fraction, phi0_norm, phi1_norm: the best of any team so far
         self.batch_mean = 0.0
+        self.best_team = torch.empty(0)  # (S, D): the team behind best[0], the first to reach it
         self.front = {"team": np.empty(0, dtype=np.int64), "phi": np.empty((0, 2)), "phi_normalised": np.empty((0, 2)),
                       "refined_fraction": np.empty(0), "vectors": torch.empty(0, self.layout.n_agents,
                                                                               n_parameters())}
@@ -108,6 +110,9 @@ class RandomSearchLearner:
         self.teams += batch
         self.generation += 1
         self.batch_mean = float(evaluation.refined_fraction.mean())
+        top = int(np.argmax(evaluation.refined_fraction))
+        if evaluation.refined_fraction[top] > self.best[0] or not len(self.best_team):
+            self.best_team = vectors.reshape(batch, self.layout.n_agents, -1)[top].clone()
         self.best = np.maximum(self.best, [evaluation.refined_fraction.max(), *evaluation.phi_normalised.max(axis=0)])
         merged = {"team": np.concatenate([self.front["team"], played]),
                   "phi": np.vstack([self.front["phi"], evaluation.phi]),
@@ -127,11 +132,12 @@ class RandomSearchLearner:
         """The non-dominated teams of every team played (one per distinct point), by the first objective."""
         n = len(self.front["phi"])
         return front_outputs(self.front["phi"], self.front["phi_normalised"], self.front["refined_fraction"],
-                             np.tile(self.classes, (n, 1)), self.front["vectors"], teams=self.front["team"])
+                             np.tile(self.classes, (n, 1)), self.front["vectors"], (self.classes, self.best_team),
+                             teams=self.front["team"])
 
     def state_dict(self) -> dict[str, Any]:
         return {"generator": self.generator.get_state(), "teams": self.teams, "batch_mean": self.batch_mean,
-                "best": torch.from_numpy(self.best.copy()),
+                "best": torch.from_numpy(self.best.copy()), "best_team": self.best_team.clone(),
                 "front": {name: value.clone() if isinstance(value, torch.Tensor) else torch.from_numpy(value.copy())
                           for name, value in self.front.items()}}
 
@@ -139,5 +145,6 @@ class RandomSearchLearner:
         self.generator.set_state(state["generator"])
         self.teams, self.batch_mean = state["teams"], state["batch_mean"]
         self.best = state["best"].numpy().copy()
+        self.best_team = state["best_team"].clone()
         self.front = {name: value.clone() if name == "vectors" else value.numpy().copy()
                       for name, value in state["front"].items()}

@@ -5,13 +5,14 @@
     python -m leaderboard score runs/sweep                      # leaderboard/results/*.csv
     python -m leaderboard figures                               # leaderboard/results/figures/*.png
     python -m leaderboard build                                 # LEADERBOARD.md and site/index.html
-    python -m leaderboard submit RUN_DIR... --learner NAME      # validate outside runs, add them to the results
+    python -m leaderboard submit RUN_DIR... --learner NAME      # validate and replay outside runs, add them
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import re
 import sys
 from pathlib import Path
 
@@ -49,40 +50,45 @@ def _figures(args: argparse.Namespace) -> int:
     return 0
 
 
-def _submit(args: argparse.Namespace) -> int:
-    import pandas as pd
+SUBMITTED_NAME = re.compile(r"[a-z0-9][a-z0-9._-]{0,63}")
+"""A submission's learner name: lower case letters, digits, ``.``, ``_`` and ``-``, at most 64 characters."""
 
-    from baselines.learners import config_class, learner_of
-    from leaderboard.score import BUDGETS, KEY, score_runs, write_results
+
+def _submit(args: argparse.Namespace) -> int:
+    from baselines.learners import LEARNERS
+    from leaderboard.score import BUDGETS, REFERENCES, score_runs, write_results
     from leaderboard.validate import SubmissionError, validate_run
 
-    budget = None if args.label else max(BUDGETS.values())  # a longer run enters only under a label of its own
-    try:
-        validated = [validate_run(run_dir, budget) for run_dir in args.run_dirs]
-    except SubmissionError as error:
-        print(f"submission refused: {error}", file=sys.stderr)
+    def refuse(message: str) -> int:
+        print(f"submission refused: {message}", file=sys.stderr)
         return 2
-    runs = []
-    for run in validated:
-        name = args.learner or learner_of(run.algorithm, config_class(run.algorithm).from_dict(run.config))
-        if name is None:
-            print(f"submission refused: {run.path}: its config.json is no learner's preset (an ablation's variant?); "
-                  "name it with --learner", file=sys.stderr)
-            return 2
-        runs.append((run.path, f"{name}@{args.label}" if args.label else name))
-    stored = args.results / "runs.csv"
-    if stored.exists():
-        keys = pd.DataFrame([(run.env_preset, name, run.seed) for run, (_, name) in zip(validated, runs)],
-                            columns=KEY)
-        taken = pd.read_csv(stored, dtype={"learner": str}).merge(keys, on=KEY)
-        taken = taken[taken["source"] != "submitted"]
-        if len(taken):
-            print(f"submission refused: {', '.join(map(str, taken[KEY].itertuples(index=False, name=None)))} "
-                  "(preset, learner, seed) already hold the leaderboard's own runs; submit under another --learner",
-                  file=sys.stderr)
-            return 2
-    stored_scores = write_results(score_runs(runs, source="submitted"), args.results)
-    print(f"{args.results}: added {len(runs)} runs; {len(stored_scores.runs)} rows stored")
+
+    name = args.learner
+    if not SUBMITTED_NAME.fullmatch(name):
+        return refuse(f"--learner {name[:64]!r}: expected a name of lower case letters, digits, '.', '_' and '-' "
+                      "(at most 64), starting with a letter or digit")
+    if name in LEARNERS or name in REFERENCES:
+        return refuse(f"--learner {name!r} is the name of one of the package's own rows (its learners: "
+                      f"{', '.join(LEARNERS)}; references: {', '.join(REFERENCES)}); a submission enters under a name "
+                      "of its own")
+    label = f"{name}@{args.label}" if args.label else name
+    max_budget = None if args.label else max(BUDGETS.values())  # a longer run enters only under a label of its own
+    seen: dict[tuple[str, int], Path] = {}
+    validated = []
+    for run_dir in args.run_dirs:
+        try:
+            run = validate_run(run_dir, max_budget)
+        except SubmissionError as error:
+            return refuse(str(error))
+        key = (run.env_preset, run.seed)
+        if key in seen:
+            return refuse(f"{run_dir} and {seen[key]} are both runs of preset {key[0]} seed {key[1]}; expected one "
+                          "run per preset and seed under one name")
+        seen[key] = Path(run_dir)
+        validated.append(run)
+    stored = write_results(score_runs([(run.path, label) for run in validated], source="submitted",
+                                      checks={run.path: run.replayed for run in validated}), args.results)
+    print(f"{args.results}: added {len(validated)} runs as {label} (submitted); {len(stored.runs)} rows stored")
     return 0
 
 
@@ -125,10 +131,11 @@ def main(argv: list[str] | None = None) -> int:
     build.add_arguments(page)
     page.set_defaults(handler=build.run)
 
-    submit = commands.add_parser("submit", help="validate outside run directories and add them to the results")
+    submit = commands.add_parser("submit", help="validate outside run directories, replay their teams and add them to "
+                                                "the results as submitted rows")
     submit.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
-    submit.add_argument("--learner", help="the name on the leaderboard (default: the learner whose preset its config "
-                        "is: nsga2, moiim, moiim-tuned, ...)")
+    submit.add_argument("--learner", required=True, help="the name on the leaderboard: a name of its own, not one "
+                        "of the package's learners or references (the page marks the row submitted)")
     submit.add_argument("--label", help="runs past the 1.5 M-frame budget enter as LEARNER@LABEL, e.g. 7M")
     submit.add_argument("--results", **results)
     submit.set_defaults(handler=_submit)

@@ -3,7 +3,8 @@
 The input is what ``python -m leaderboard score`` stores in ``leaderboard/results/``:
 
 - ``summary.csv``, one row per (preset, learner, metric): ``preset, learner, kind, n_seeds, metric, mean, low,
-  high``, where ``kind`` is ``learner`` or ``reference`` (spec 4.4: the planner is the ceiling, greedy-reactive
+  high``, where ``kind`` is ``learner``, ``submitted`` (an outside run that ``submit`` validated and replayed) or
+  ``reference`` (spec 4.4: the planner is the ceiling, greedy-reactive
   what local sensing gives without learning; random search is scored as a learner, the floor) and
   ``low, high`` the bootstrap 95 % interval over seeds (empty where there is none, e.g. a budget a run did not
   reach, or a reference row that has only ``best_refined_end``);
@@ -55,7 +56,8 @@ from leaderboard.score import REFINED_COLUMNS, SUMMARY_COLUMNS
 from mining_env.config import WHOLE_MAP_SUFFIX
 from moiim.run.storage import write_bytes_atomic
 
-KINDS = ("learner", "reference")
+KINDS = ("learner", "submitted", "reference")
+"""The package's learners (what ``sweep`` produced), outside runs (``submit``: replayed, marked), reference rows."""
 BUDGET_COLUMNS = REFINED_COLUMNS[:-1]
 """The fixed frame budgets of the refined fraction, smallest first (``best_refined_end`` is the last column)."""
 
@@ -199,7 +201,7 @@ def columns_of(summary: pd.DataFrame) -> list[Column]:
 
 def sort_metric(rows: Sequence[Row]) -> str:
     """The largest budget at which every learner row has a mean (``best_refined_end`` if there is none)."""
-    learners = [r for r in rows if r.kind == "learner"] or list(rows)
+    learners = [r for r in rows if r.kind == "learner"] or [r for r in rows if r.kind != "reference"] or list(rows)
     for metric in reversed(BUDGET_COLUMNS):
         if learners and all(metric in r.cells and _finite(r.cells[metric].mean) for r in learners):
             return metric
@@ -210,7 +212,7 @@ def _sorted(rows: list[Row], metric: str) -> list[Row]:
     def key(row: Row):
         cell = row.cells.get(metric)
         value = cell.mean if cell is not None and _finite(cell.mean) else None
-        return (KINDS.index(row.kind), value is None, -(value or 0.0), row.learner)
+        return (row.kind == "reference", value is None, -(value or 0.0), row.learner)  # submitted among learners
 
     return sorted(rows, key=key)
 
@@ -285,6 +287,8 @@ def _role(row: Row) -> str | None:
     role = ROLES.get(row.learner)
     if row.kind == "reference":
         return f"reference: {role}" if role else "reference"
+    if row.kind == "submitted":
+        return "submitted: its front and best team replayed"
     return role
 
 
@@ -502,8 +506,8 @@ def _html_table(table: Table, columns: Sequence[Column]) -> list[str]:
              for c in columns]
     out = [f'<div class="scroll"><table class="leaderboard sortable" id="table-{html.escape(slug)}"'
            f'{_attr("data-preset", table.preset)}>', "<thead><tr>" + "".join(head) + "</tr></thead>"]
-    for kind, css in (("learner", "learners"), ("reference", "references")):
-        rows = [r for r in table.rows if r.kind == kind]
+    for kinds, css in ((("learner", "submitted"), "learners"), (("reference",), "references")):
+        rows = [r for r in table.rows if r.kind in kinds]
         if rows:
             out.append(f'<tbody class="{css}">')
             out += [_html_row(r, columns) for r in rows]

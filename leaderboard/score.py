@@ -48,7 +48,7 @@ BUDGETS = {"0.5M": 500_000, "1.0M": 1_000_000, "1.5M": 1_500_000}
 REFINED_COLUMNS = tuple(f"best_refined_{label}" for label in (*BUDGETS, "end"))
 ACTION_VARIANCE_COLUMNS = (*(f"action_variance_{name}" for name in CLASS_NAMES), "action_variance")
 RUN_COLUMNS = ("preset", "learner", "seed", "frames", "wall_seconds", *REFINED_COLUMNS, "hypervolume",
-               "expected_utility", "cardinality", *ACTION_VARIANCE_COLUMNS, "env_version", "source", "run")
+               "expected_utility", "cardinality", *ACTION_VARIANCE_COLUMNS, "env_version", "source", "check", "run")
 SUMMARY_METRICS = (*REFINED_COLUMNS, "frames", "hypervolume", "expected_utility", "cardinality",
                    *ACTION_VARIANCE_COLUMNS)
 SUMMARY_COLUMNS = ("preset", "learner", "kind", "n_seeds", "metric", "mean", "low", "high")
@@ -98,9 +98,10 @@ def _config(run_dir: Path) -> dict:
     return json.loads((run_dir / "config.json").read_text())
 
 
-def score_run(run_dir: str | Path, learner: str, source: str = "sweep", states_root: str | Path = STATES_DIR
-              ) -> dict:
-    """One row of ``runs.csv`` (:data:`RUN_COLUMNS`) for the finished run in ``run_dir``."""
+def score_run(run_dir: str | Path, learner: str, source: str = "sweep", states_root: str | Path = STATES_DIR,
+              check: str = "") -> dict:
+    """One row of ``runs.csv`` (:data:`RUN_COLUMNS`) for the finished run in ``run_dir``; ``check`` says what the
+    leaderboard verified of a submitted run (``leaderboard.validate``)."""
     run_dir = Path(run_dir)
     config = _config(run_dir)
     preset, seed = config["env_preset"], int(config["seed"])
@@ -117,7 +118,7 @@ def score_run(run_dir: str | Path, learner: str, source: str = "sweep", states_r
         row.update(action_variances(load_checkpoint(teams_path), load_states(preset, seed, states_root)))
     else:
         row.update(dict.fromkeys(ACTION_VARIANCE_COLUMNS, math.nan))
-    row.update(env_version=env_version(preset), source=source, run=str(run_dir))
+    row.update(env_version=env_version(preset), source=source, check=check, run=str(run_dir))
     return row
 
 
@@ -138,7 +139,7 @@ def reference_row(reference: str, preset: str, seed: int) -> dict:
     refined = float(result.refined_fraction[0])
     row = dict.fromkeys(RUN_COLUMNS, math.nan)
     row.update(preset=preset, learner=reference, seed=seed, frames=0, best_refined_end=refined,
-               **front_scores(phi), env_version=env_version(preset), source="reference", run="")
+               **front_scores(phi), env_version=env_version(preset), source="reference", check="", run="")
     return row
 
 
@@ -167,9 +168,11 @@ KEY = ["preset", "learner", "seed"]
 
 def curve_rows(metrics: pd.DataFrame, key: dict) -> pd.DataFrame:
     """``curves.csv`` rows of one run: the running best refined fraction (``leaderboard.metrics.running_best``)
-    and, where the learner has one, ``mu``, every :data:`CURVE_STEP` frames and at the run's end."""
+    and, where the learner has one, ``mu``, every :data:`CURVE_STEP` frames (every ``frames / rows`` where that is
+    more, so that a run has at most one point a row) and at the run's end."""
     end = int(metrics["frames"].iloc[-1])
-    grid = np.unique(np.append(np.arange(0, end + 1, CURVE_STEP), end))  # the run's last row included
+    step = max(CURVE_STEP, -(-end // len(metrics)))  # never more points than the run has rows
+    grid = np.unique(np.append(np.arange(0, end + 1, step), end))  # the run's last row included
     rows = pd.DataFrame({**key, "frames": grid, "best_refined": running_best(metrics, grid)})
     if set(MU_COLUMNS) <= set(metrics.columns):  # before the first row: its mu, the one the run started from
         idx = np.clip(np.searchsorted(metrics["frames"].to_numpy(), grid, side="right") - 1, 0, None)
@@ -209,12 +212,13 @@ class Scores:
 
 
 def score_runs(runs: Iterable[tuple[Path, str]], source: str = "sweep", references: bool = True,
-               states_root: str | Path = STATES_DIR, lineage_island: int = 1) -> Scores:
+               states_root: str | Path = STATES_DIR, lineage_island: int = 1, checks: dict | None = None) -> Scores:
     """The tables of ``(run directory, learner)`` pairs, with reference rows for every layout they played;
-    ``lineage`` holds island ``lineage_island``'s ES tree of every run that has ES products (MOI-IM)."""
+    ``lineage`` holds island ``lineage_island``'s ES tree of every run that has ES products (MOI-IM); ``checks``
+    what was verified of each run directory (submitted runs)."""
     rows, curves, fronts, lineages = [], [], [], []
     for run_dir, learner in runs:
-        row = score_run(run_dir, learner, source, states_root)
+        row = score_run(run_dir, learner, source, states_root, (checks or {}).get(run_dir, ""))
         rows.append(row)
         key = {name: row[name] for name in KEY}
         curves.append(curve_rows(pd.read_csv(Path(run_dir) / "metrics.csv"), key))
@@ -243,7 +247,8 @@ def summarise(runs: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
     95 % bootstrap interval."""
     rows = []
     for (preset, learner), group in runs.groupby(["preset", "learner"], sort=True):
-        kind = "reference" if learner in REFERENCES else "learner"
+        kind = "reference" if learner in REFERENCES else \
+            "submitted" if (group["source"] == "submitted").all() else "learner"
         for metric in SUMMARY_METRICS:
             values = group[metric].to_numpy(dtype=np.float64)
             values = values[np.isfinite(values)]

@@ -16,7 +16,6 @@ from pathlib import Path
 from moiim.config import PRESETS, TrainConfig, preset_config
 from moiim.diagnostics import operator_checks, operator_summary
 from moiim.run import cli
-from moiim.run.loop import train
 from moiim.train import MOIIM
 
 
@@ -40,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     cli.set_threads(run, args)
     config = cli.config_from_args(run, args, MOIIM.ALGORITHM, TrainConfig, preset_config, "paper-c3")
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    metrics = train(MOIIM, config, args.out, resume=args.resume, progress=not args.quiet)
+    metrics = cli.train_or_exit(run, MOIIM, config, args)
     print(cli.report(args.out, MOIIM.ALGORITHM, metrics, config, "a run ends at a whole generation"))
     return 0
 

@@ -233,13 +233,15 @@ class MOIIM:
         return row
 
     def pareto_front(self) -> tuple[pd.DataFrame, dict[str, torch.Tensor]]:
-        """The last evaluated population's non-dominated teams: a table, and their classes, ids and weights."""
+        """The last evaluated population's non-dominated teams: a table, and their classes, ids and weights; and
+        its best team."""
         ev, teams = self.last, self.evaluated_teams
         on_front = front_indices(ev.phi_normalised)
         vectors = self.registry.vectors(teams.ids[on_front].reshape(-1)).reshape(len(on_front), teams.team_size, -1)
+        best = int(np.argmax(ev.refined_fraction))
         return front_outputs(ev.phi[on_front], ev.phi_normalised[on_front], ev.refined_fraction[on_front],
-                             teams.classes[on_front], vectors, teams=on_front,
-                             extra={"ids": torch.from_numpy(teams.ids[on_front].copy())})
+                             teams.classes[on_front], vectors, (teams.classes[best], self.registry.vectors(teams.ids[best])),
+                             teams=on_front, extra={"ids": torch.from_numpy(teams.ids[on_front].copy())})
 
     def write_files(self, out: Path, final: bool) -> None:
         """MOI-IM's own files: the diagnostics after every generation, the lineage at the end."""

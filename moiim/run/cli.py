@@ -152,6 +152,9 @@ def config_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace, 
             changes["env_overrides"] = tuple({**dict(base.env_overrides), **dict(args.env)}.items())
         return changes
 
+    if not args.resume and (args.out / directory.CONFIG).exists():
+        parser.error(f"--out {args.out} already holds a run ({directory.CONFIG}); pass --resume to continue it or "
+                     "choose another --out")
     if not (args.resume and (args.out / directory.CONFIG).exists()):
         base = chosen(args.preset or default_preset)
         return _changed(parser, base, {**settings, **given(base), **run_control})
@@ -178,6 +181,17 @@ def config_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace, 
         parser.error(f"--resume continues the run in {args.out} as its config.json says; {', '.join(conflicts)} "
                      "differ(s) from it (only --frames and the checkpoint options may change)")
     return config
+
+
+def train_or_exit(parser: argparse.ArgumentParser, learner_cls, config: RunConfig, args: argparse.Namespace
+                  ) -> pd.DataFrame:
+    """``moiim.run.loop.train`` as a command runs it: a directory it refuses is a usage error, one line."""
+    from moiim.run.loop import RunRefused, train
+
+    try:
+        return train(learner_cls, config, args.out, resume=args.resume, progress=not args.quiet)
+    except (RunRefused, FileExistsError) as error:
+        parser.error(str(error))
 
 
 def report(out: Path, algorithm: str, metrics: pd.DataFrame, config: RunConfig, ends: str) -> str:

@@ -4,8 +4,10 @@
     metrics.csv        one row per generation: :data:`METRIC_COLUMNS` first, then the learner's own columns
                        (``mu_rover, mu_excavator, mu_refiner`` where it has a team composition distribution)
     pareto_front.csv   the non-dominated teams the learner holds at the end: :data:`FRONT_COLUMNS`
-    pareto_teams.pt    their weights: ``{"classes": (n, S) int64, "vectors": (n, S, D) float32}`` (MOI-IM's file
-                       also has the registry ``ids`` of its policies)
+    pareto_teams.pt    their weights, ``{"classes": (n, S) int64, "vectors": (n, S, D) float32}``, and the team
+                       behind the last row's ``best_refined_fraction``, ``"best_classes": (S,)``,
+                       ``"best_vectors": (S, D)`` (it need not be on the front), so that a reader can replay
+                       both (MOI-IM's file also has the registry ``ids`` of its front's policies)
     checkpoint.pt      everything a resumed run needs, loadable with ``torch.load(weights_only=True)``
     training.png       ``moiim.run.plot.plot_run``, once the run has spent its frames
 
@@ -67,11 +69,12 @@ def read_config(out: str | Path) -> tuple[str, dict[str, Any]]:
 
 
 def front_outputs(phi: np.ndarray, phi_normalised: np.ndarray, refined_fraction: np.ndarray, classes: np.ndarray,
-                  vectors: torch.Tensor, teams: np.ndarray | None = None,
+                  vectors: torch.Tensor, best: tuple[np.ndarray, torch.Tensor], teams: np.ndarray | None = None,
                   extra: dict[str, torch.Tensor] | None = None) -> tuple[pd.DataFrame, dict]:
     """``pareto_front.csv`` and ``pareto_teams.pt`` of teams that are already on their front: ``phi (n, 2)``,
-    ``classes (n, S)``, ``vectors (n, S, D)``; ``teams`` their indices in the learner's population (default
-    ``0..n-1``); ``extra`` more tensors for ``pareto_teams.pt`` (MOI-IM's policy ids)."""
+    ``classes (n, S)``, ``vectors (n, S, D)``; ``best`` the classes ``(S,)`` and weights ``(S, D)`` of the team
+    behind the last metrics row's ``best_refined_fraction``; ``teams`` the front's indices in the learner's
+    population (default ``0..n-1``); ``extra`` more tensors for ``pareto_teams.pt`` (MOI-IM's policy ids)."""
     classes = np.asarray(classes, dtype=np.int64)
     table = pd.DataFrame({
         "team": np.arange(len(phi)) if teams is None else teams,
@@ -79,8 +82,11 @@ def front_outputs(phi: np.ndarray, phi_normalised: np.ndarray, refined_fraction:
         "refined_fraction": refined_fraction,
         **{f"n_{name}": (classes == c).sum(axis=1) for c, name in enumerate(CLASS_NAMES)},
     }, columns=list(FRONT_COLUMNS))
+    best_classes, best_vectors = best
     weights = {"classes": torch.from_numpy(classes.copy()), **(extra or {}),
-               "vectors": vectors.detach().to(torch.float32).clone()}
+               "vectors": vectors.detach().to(torch.float32).clone(),
+               "best_classes": torch.from_numpy(np.array(best_classes, dtype=np.int64)),
+               "best_vectors": best_vectors.detach().to(torch.float32).clone()}
     return table, weights
 
 

@@ -25,6 +25,11 @@ from moiim.run.storage import load_checkpoint, save_checkpoint, write_csv_atomic
 _log = logging.getLogger("moiim.run")
 
 
+class RunRefused(ValueError):
+    """A run directory that ``train`` will not write into as asked: it holds another run, or a checkpoint that
+    ``--resume`` cannot continue. The message says why and what to do."""
+
+
 class Learner(Protocol):
     """What :func:`train` drives. ``generation`` counts the learner's generations (1 after ``start``), and ``frames``
     every environment step it has taken."""
@@ -80,15 +85,15 @@ def _checkpoint(learner: Learner, metrics: list[dict], wall_seconds: float) -> d
 def _resume(learner_cls, config: RunConfig, checkpoint: Path):
     state = load_checkpoint(checkpoint)
     if state.get("algorithm") != learner_cls.ALGORITHM:
-        raise ValueError(f"--resume: {checkpoint} is a checkpoint of {state.get('algorithm')!r}, not of "
+        raise RunRefused(f"--resume: {checkpoint} is a checkpoint of {state.get('algorithm')!r}, not of "
                          f"{learner_cls.ALGORITHM!r}")
     if state.get("format") != learner_cls.CHECKPOINT_FORMAT:
-        raise ValueError(f"--resume: {checkpoint} has checkpoint format {state.get('format')}, this version of "
+        raise RunRefused(f"--resume: {checkpoint} has checkpoint format {state.get('format')}, this version of "
                          f"{learner_cls.ALGORITHM} reads format {learner_cls.CHECKPOINT_FORMAT}; start the run again "
                          "in a new directory")
     stored = type(config).from_dict(state["config"])
     if not stored.resumable_as(config):
-        raise ValueError(f"--resume: {checkpoint} was written by another config; its config.json is the one to "
+        raise RunRefused(f"--resume: {checkpoint} was written by another config; its config.json is the one to "
                          f"resume with (only {', '.join(RUN_CONTROL_FIELDS)} may change)")
     learner = learner_cls(config)
     learner.load_state_dict(state["learner"])
@@ -117,7 +122,7 @@ def train(learner_cls, config: RunConfig, out: str | Path, resume: bool = False,
         _log.info("--resume: continuing %s from its checkpoint at generation %d, %d frames", out,
                   learner.generation, learner.frames)
     else:
-        if (out / directory.METRICS).exists() and not resume:
+        if ((out / directory.METRICS).exists() or (out / directory.CONFIG).exists()) and not resume:
             raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
         out.mkdir(parents=True, exist_ok=True)
         write_json_atomic(out / directory.CONFIG, directory.config_json(learner_cls.ALGORITHM, config))

@@ -1,10 +1,9 @@
-"""baselines.learners, the registry: every learner named once, with its config on every environment preset, and
-a run named by the learner whose preset it is."""
+"""baselines.learners, the registry: every learner named once, with its config on every environment preset."""
 
 import pytest
 
 from baselines.evolution import NSGA2Config
-from baselines.learners import ALGORITHMS, LEARNERS, config_class, learner_of, learner_spec
+from baselines.learners import ALGORITHMS, LEARNERS, config_class, learner_spec
 from mining_env.config import PRESETS as ENV_PRESETS
 from moiim.config import PRESETS, TrainConfig
 from moiim.train import MOIIM
@@ -20,15 +19,6 @@ def test_moiim_learners_are_one_learner_class_under_the_paper_and_tuned_presets(
             PRESETS[f"paper-{env_preset}"].replace(sampling="chebyshev")
     assert ALGORITHMS == ("moiim", "nsga2", "spea2", "moaim", "mrl", "ippo", "mappo", "random-search")
     assert config_class("moiim") is TrainConfig and config_class("nsga2") is NSGA2Config
-
-
-def test_a_run_is_named_by_the_learner_whose_preset_it_is_whatever_its_seed_and_budget():
-    tuned = LEARNERS["moiim-tuned"].preset("c3", seed=7, total_frames=5)
-    assert learner_of("moiim", tuned) == "moiim-tuned"
-    assert learner_of("moiim", PRESETS["paper-c1"].replace(sampling="chebyshev")) == "moiim-chebyshev"
-    assert learner_of("moiim", PRESETS["tuned-c3"].replace(immigrants=10)) is None  # an ablation's variant
-    assert learner_of("nsga2", NSGA2Config(env_preset="c4-wholemap", seed=3, total_frames=10)) == "nsga2"
-    assert learner_of("nsga2", NSGA2Config(env_preset="c4", mu=(0.5, 0.25, 0.25))) is None  # a --mu variant
 
 
 def test_unknown_names_are_clear_errors():

@@ -30,31 +30,33 @@ def test_submit_adds_a_valid_run_and_refuses_a_broken_one(run_dir, tmp_path, cap
     shutil.copytree(run_dir, broken)
     config = json.loads((broken / "config.json").read_text())
     (broken / "config.json").write_text(json.dumps(config | {"env_preset": "c9"}))
-    assert main(["submit", str(broken), "--results", str(results)]) == 2
+    assert main(["submit", str(broken), "--learner", "my-method", "--results", str(results)]) == 2
     assert "c9" in capsys.readouterr().err
     assert len(pd.read_csv(results / "runs.csv")) == len(runs)  # nothing of the broken run was added
 
 
-def test_a_submission_does_not_replace_the_leaderboards_own_runs(run_dir, tmp_path, capsys):
+def test_a_submission_enters_under_a_name_of_its_own_and_never_joins_a_package_row(run_dir, tmp_path, capsys):
     root = tmp_path / "sweep"
     shutil.copytree(run_dir, root / "c1" / "random-search" / "seed0")
     results = tmp_path / "results"
     assert main(["score", str(root), "--results", str(results)]) == 0
-    assert main(["submit", str(run_dir), "--results", str(results)]) == 2  # named random-search by default
-    assert "already hold the leaderboard's own runs" in capsys.readouterr().err
+    for name in ("random-search", "moiim-tuned", "planner"):  # a package learner's, a reference's
+        assert main(["submit", str(run_dir), "--learner", name, "--results", str(results)]) == 2
+        assert "the name of one of the package's own rows" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        main(["submit", str(run_dir), "--results", str(results)])  # a name is required
+    assert stop.value.code == 2
+    assert main(["submit", str(run_dir), "--learner", "Mine!", "--results", str(results)]) == 2
+    assert "expected a name of lower case letters" in capsys.readouterr().err
     assert main(["submit", str(run_dir), "--learner", "mine", "--results", str(results)]) == 0
-
-
-def test_a_moiim_run_is_named_by_its_preset_and_a_variant_must_be_named(tmp_path, capsys):
-    tuned, variant = tmp_path / "tuned", tmp_path / "variant"
-    spec = LEARNERS["moiim-tuned"]
-    spec.train(spec.preset("c1", total_frames=1500), tuned, progress=False)
-    spec.train(spec.preset("c1", total_frames=1500, immigrants=2), variant, progress=False)
-    results = tmp_path / "results"
-    assert main(["submit", str(variant), "--results", str(results)]) == 2
-    assert "is no learner's preset" in capsys.readouterr().err
-    assert main(["submit", str(tuned), "--results", str(results)]) == 0
-    assert "moiim-tuned" in set(pd.read_csv(results / "runs.csv")["learner"])
+    runs = pd.read_csv(results / "runs.csv").set_index("learner")
+    assert runs.loc["random-search", "source"] == "sweep" and runs.loc["mine", "source"] == "submitted"
+    assert "replayed" in runs.loc["mine", "check"]
+    summary = pd.read_csv(results / "summary.csv")
+    assert set(summary[summary["learner"] == "mine"]["kind"]) == {"submitted"}
+    assert main(["build", "--results", str(results), "--markdown", str(tmp_path / "LEADERBOARD.md"),
+                 "--site", str(tmp_path / "site")]) == 0
+    assert "| mine (submitted: its front and best team replayed) |" in (tmp_path / "LEADERBOARD.md").read_text()
 
 
 def test_score_figures_and_build_from_a_sweep_root(run_dir, tmp_path):

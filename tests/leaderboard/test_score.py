@@ -116,7 +116,7 @@ def test_write_results_replaces_a_rescored_run_and_keeps_the_others(tmp_path, st
         runs[1] / "metrics.csv", index=False)
     stored = write_results(score_runs([(runs[1], "x")], references=False, states_root=states_root), results)
     assert stored.runs.set_index("seed")["best_refined_end"].to_dict() == {0: 0.5, 1: 0.75}
-    assert len(stored.curves[stored.curves["seed"] == 1]) == 61  # the rescored run's curve, not twice
+    assert len(stored.curves[stored.curves["seed"] == 1]) == 2  # its one row: 0 and the end, once, not twice
     assert pd.read_csv(results / "runs.csv")[KEY].values.tolist() == [["c3", "x", 0], ["c3", "x", 1]]
     assert set(Scores.FILES) | {"summary", "claims"} == {p.stem for p in results.glob("*.csv")}
 

@@ -96,7 +96,9 @@ def test_the_runs_the_learners_write_pass(runs, kind, algorithm, preset, seed, t
     frames = int(pd.read_csv(runs / kind / "metrics.csv")["frames"].iloc[-1])
     assert validated == ValidatedRun(path=runs / kind, algorithm=algorithm, env_preset=preset, seed=seed, frames=frames,
                                      total_frames=total_frames,
-                                     config={k: v for k, v in stored.items() if k not in ("algorithm", "env_version")})
+                                     config={k: v for k, v in stored.items() if k not in ("algorithm", "env_version")},
+                                     replayed=validated.replayed)
+    assert validated.replayed.startswith("front of ") and "the best team replayed" in validated.replayed
     if kind == "moiim":  # it ends at the end of the generation that reaches its budget, past it
         assert frames > total_frames
 
@@ -107,8 +109,7 @@ def test_the_baseline_front_is_not_trivial(runs):
     assert (front[["phi0", "phi1"]].to_numpy() > 0).any(axis=1).all()
 
 
-def test_pareto_teams_is_optional_and_a_link_inside_the_run_is_fine(baseline):
-    (baseline / "pareto_teams.pt").unlink()
+def test_a_link_inside_the_run_is_fine(baseline):
     (baseline / "metrics_copy.csv").symlink_to(baseline / "metrics.csv")
     validate_run(baseline)
 
@@ -233,11 +234,13 @@ def test_metrics_values_out_of_their_range_are_named(moiim, column, row, value, 
 
 def test_frames_past_the_budget_are_refused_but_the_last_generation_may_pass_it(moiim, baseline):
     frames = pd.read_csv(moiim / "metrics.csv")["frames"].tolist()  # 1000, 3200, 5400: 5000 asked
-    validate_run(moiim, budget=frames[-2] + 1)
+    edit_config(moiim, total_frames=frames[-2] + 1)
+    validate_run(moiim)
+    edit_config(moiim, total_frames=frames[1])
     with refused(moiim, re.escape(f"metrics.csv column 'frames' row 2 is {frames[1]} of a budget of {frames[1]}, and "
                                   f"the run went on for 1 more row(s) to {frames[2]} frames")):
-        validate_run(moiim, budget=frames[1])
-    edit_config(baseline, total_frames=3200)  # the default budget is the config's
+        validate_run(moiim)
+    edit_config(baseline, total_frames=3200)  # the budget is the config's
     with refused(baseline, re.escape("metrics.csv column 'frames' row 1 is 3200 of a budget of 3200")):
         validate_run(baseline)
 
@@ -290,18 +293,22 @@ def test_the_front_has_its_columns_and_whole_teams(baseline):
         validate_run(baseline)
 
 
-def test_pareto_teams_must_be_the_fronts_teams(run):
+def test_pareto_teams_must_be_the_fronts_teams_and_the_best_team(run):
     teams = torch.load(run / "pareto_teams.pt", weights_only=True)
     n, size, dim = teams["vectors"].shape
     torch.save({**teams, "vectors": teams["vectors"][:, :, :-1]}, run / "pareto_teams.pt")
-    with refused(run, re.escape(f"pareto_teams.pt has 'classes' ({n}, {size}) and 'vectors' ({n}, {size}, {dim - 1})"
-                                f"; expected a dict of tensors 'classes' ({n}, {size}) and 'vectors' ({n}, {size}, "
-                                f"{dim})")):
+    with refused(run, re.escape(f"pareto_teams.pt has shapes {{'classes': ({n}, {size}), 'vectors': ({n}, {size}, "
+                                f"{dim - 1}), 'best_classes': ({size},), 'best_vectors': ({size}, {dim})}}; expected "
+                                f"a dict of tensors 'classes' ({n}, {size}) and 'vectors' ({n}, {size}, {dim})")):
+        validate_run(run)
+    del teams["best_vectors"]
+    torch.save(teams, run / "pareto_teams.pt")
+    with refused(run, re.escape("pareto_teams.pt holds a dict of ['best_classes', 'classes'")):
         validate_run(run)
 
 
 # -- pickles and other binaries ---------------------------------------------------------------------------------
-@pytest.mark.parametrize("name", REQUIRED_FILES)
+@pytest.mark.parametrize("name", [name for name in REQUIRED_FILES if not name.endswith(".pt")])
 def test_a_pickle_where_text_belongs_is_named_a_pickle(baseline, name):
     (baseline / name).write_bytes(pickle.dumps(pd.read_csv(baseline / "metrics.csv")))
     with refused(baseline, re.escape(f"{name} is a pickle (it starts with the pickle protocol byte 0x80), which is "
@@ -326,7 +333,7 @@ class Trap:
 
 
 @pytest.mark.filterwarnings("ignore:Detected pickle protocol")  # torch's, on the trap that it refuses to load
-@pytest.mark.parametrize("name", [*REQUIRED_FILES, "pareto_teams.pt"])
+@pytest.mark.parametrize("name", REQUIRED_FILES)
 @pytest.mark.parametrize("how", ["protocol 0", "highest protocol", "torch.save"])
 def test_validate_run_never_unpickles(baseline, tmp_path, name, how):
     marker = tmp_path / "unpickled"

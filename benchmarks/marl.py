@@ -1,0 +1,142 @@
+"""IPPO's training speed on the batched engine, against the PettingZoo path and against the engine's own rollouts.
+
+    python benchmarks/marl.py [--preset c3] [--iterations 4] [--n-envs 128]
+
+Three rates, measured in one run on one torch thread, each after a warm-up iteration:
+
+* IPPO on ``mining_env.torchrl_env.MiningTorchRLEnv`` (``baselines.marl.IPPOLearner`` with one weight vector,
+  ``n_envs`` episodes per iteration): frames per second with collection and BenchMARL's PPO updates, as a run
+  plays them (the deterministic team's evaluation episode included);
+* the same BenchMARL IPPO (same config) on the PettingZoo path: the reference env (``mining_env.parallel_env``,
+  its rewards scalarised to ``w . dPhi_norm``) through TorchRL's ``PettingZooWrapper``, ``--pz-envs`` of them in a
+  ``SerialEnv`` (BenchMARL's way with an env that is not vectorised);
+* the engine's own rollout rate with three class policies: ``mining_env.engine.rollout`` of ``n_envs`` teams whose
+  agents play their class's random actor (``moiim.policy.GroupedPolicyStack``: each actor once, all its rows in one
+  product), no learning.
+
+It prints each rate and the two ratios the issue of the deep MARL rows asks for: IPPO batched over IPPO through
+PettingZoo (target at least 10), and over the engine's rollouts (target at least 0.3).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+
+import numpy as np
+import torch
+from benchmarl.environments.pettingzoo.common import PettingZooClass
+from pettingzoo.utils import BaseParallelWrapper
+from torchrl.envs import PettingZooWrapper
+
+from baselines.marl import MARLConfig, IPPOLearner
+from mining_env import parallel_env
+from mining_env.config import CLASS_NAMES, fitness_bounds, layout_for_seed, make_config
+from mining_env.engine import BatchedMiningEngine, rollout
+from moiim.policy import GroupedPolicyStack, random_vectors
+
+
+class ScalarReward(BaseParallelWrapper):
+    """The reference env's 2-vector increments as the scalar ``w . dPhi_norm`` BenchMARL needs."""
+
+    def __init__(self, env, weights):
+        super().__init__(env)
+        layout, config = env.unwrapped.layout, env.unwrapped.config
+        bounds = fitness_bounds(layout, config)
+        self.scale = np.where(bounds > 0, np.asarray(weights) / np.where(bounds > 0, bounds, 1.0), 0.0)
+
+    def step(self, actions):
+        observations, rewards, terminations, truncations, infos = super().step(actions)
+        return observations, {a: float(np.dot(r, self.scale)) for a, r in rewards.items()}, terminations, \
+            truncations, infos
+
+
+class PettingZooPath(PettingZooClass):
+    """BenchMARL's PettingZoo task class over the reference env of a preset."""
+
+    def get_env_fun(self, num_envs, continuous_actions, seed, device):
+        preset = self.config["preset"]
+        return lambda: PettingZooWrapper(ScalarReward(parallel_env(preset, reward_mode="increments"), (0.5, 0.5)),
+                                         categorical_actions=False, device=device, use_mask=False)
+
+    def supports_continuous_actions(self) -> bool:
+        return True
+
+    def supports_discrete_actions(self) -> bool:
+        return False
+
+    def has_state(self) -> bool:
+        return False
+
+    def has_render(self, env) -> bool:
+        return False
+
+    def max_steps(self, env) -> int:
+        return make_config(self.config["preset"]).max_steps
+
+
+def ippo_rate(learner: IPPOLearner, iterations: int) -> float:
+    learner.step()  # warm-up: the first collection builds the buffers
+    started, frames = time.perf_counter(), learner.frames
+    for _ in range(iterations):
+        learner.step()
+    return (learner.frames - frames) / (time.perf_counter() - started)
+
+
+def pettingzoo_rate(config: MARLConfig, envs: int, iterations: int) -> float:
+    """The same experiment settings as ``IPPOLearner``'s, on the PettingZoo path, its BenchMARL loop iterated."""
+    learner = IPPOLearner(config.replace(n_envs=envs))
+    template = learner.experiments[0]
+    from benchmarl.experiment import Experiment
+
+    settings = copy.deepcopy(template.config)
+    settings.__dict__.update(parallel_collection=False)
+    experiment = Experiment(task=PettingZooPath(name="cooperative_mining", config={"preset": config.env_preset}),
+                            algorithm_config=template.algorithm_config, model_config=template.model_config,
+                            critic_model_config=template.critic_model_config, seed=0, config=settings)
+    batches = iter(experiment.collector)
+    learner._iteration(experiment, batches)  # warm-up
+    started = time.perf_counter()
+    for _ in range(iterations):
+        learner._iteration(experiment, batches)
+    return iterations * envs * make_config(config.env_preset).max_steps / (time.perf_counter() - started)
+
+
+def engine_rate(preset: str, n_envs: int, rollouts: int) -> float:
+    config = make_config(preset)
+    layout = layout_for_seed(config)
+    engine = BatchedMiningEngine(config, layout, batch_size=n_envs)
+    vectors = random_vectors(len(CLASS_NAMES), torch.Generator().manual_seed(0))
+    slots = np.tile(np.asarray(layout.agent_classes), n_envs)  # every agent plays its class's actor
+    stack = GroupedPolicyStack(vectors[slots])
+    rollout(engine, stack.act_teams)
+    started = time.perf_counter()
+    for _ in range(rollouts):
+        rollout(engine, stack.act_teams)
+    return rollouts * n_envs * config.max_steps / (time.perf_counter() - started)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--preset", default="c3")
+    parser.add_argument("--iterations", type=int, default=4)
+    parser.add_argument("--n-envs", type=int, default=MARLConfig().n_envs)
+    parser.add_argument("--pz-envs", type=int, default=4, help="reference envs in the PettingZoo path's SerialEnv")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    config = MARLConfig(env_preset=args.preset, n_envs=args.n_envs, weights=((0.5, 0.5),))
+    batched = ippo_rate(IPPOLearner(config), args.iterations)
+    through_pettingzoo = pettingzoo_rate(config, args.pz_envs, max(1, args.iterations // 2))
+    engine = engine_rate(args.preset, args.n_envs, 10)
+    print(f"{args.preset}, one torch thread, IPPO with {args.n_envs} episodes an iteration, "
+          f"{config.ppo_epochs} epochs of {config.minibatches} minibatches")
+    print(f"IPPO on the batched engine (MiningTorchRLEnv):         {batched:>9,.0f} frames/s")
+    print(f"IPPO through PettingZooWrapper ({args.pz_envs} reference envs):     {through_pettingzoo:>9,.0f} frames/s")
+    print(f"the engine's rollouts, three class policies, B = {args.n_envs}: {engine:>9,.0f} frames/s")
+    print(f"batched / PettingZoo path = {batched / through_pettingzoo:.1f}x (target >= 10); "
+          f"batched / engine rollouts = {batched / engine:.2f} (target >= 0.3)")
+
+
+if __name__ == "__main__":
+    main()
