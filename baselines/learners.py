@@ -47,6 +47,10 @@ class LearnerSpec:
     """Whether the learner plays a composition drawn once per run from ``mu`` (``--mu``, ``--mu-from``)."""
     whole_generations: bool = True
     """Whether a run ends at the end of the generation that reaches ``--frames`` (else exactly at it)."""
+    starts_from: tuple[str, str] | None = None
+    """``(learner, rung)``: a run of this learner starts from that learner's run of the same seed on that rung of
+    the same task family (``MARLConfig.init_from``; ``leaderboard.sweep`` finds it under its root). ``None``: from
+    scratch."""
 
     @property
     def algorithm(self) -> str:
@@ -98,6 +102,9 @@ LEARNERS: dict[str, LearnerSpec] = {
     "ippo": LearnerSpec(IPPOLearner, MARLConfig, _defaults(MARLConfig),
                         "IPPO from BenchMARL (the marl extra): one policy and one critic per class, an experiment per "
                         "weight over the objectives (spec 4.5)"),
+    "ippo-curriculum": LearnerSpec(IPPOLearner, MARLConfig, _defaults(MARLConfig),
+                                   "IPPO, the ladder as a curriculum: started from ippo's networks of the same seed on "
+                                   "c1 of the same family, its frames counted (spec 4.5)", starts_from=("ippo", "c1")),
     "mappo": LearnerSpec(MAPPOLearner, MARLConfig, _defaults(MARLConfig),
                          "MAPPO from BenchMARL (the marl extra): as ippo, each class's critic on the global state "
                          "(spec 4.5)"),

@@ -83,6 +83,11 @@ class MARLConfig(RunConfig):
     reach NaN within 1 M frames on ``c1-wholemap`` at this ``lr``; 0.5 is CleanRL's and SB3's PPO default). [A]"""
     critic_hidden: tuple[int, ...] = (64, 64, 64)
     """The critic MLP's hidden widths (ReLU), one per class. [A]"""
+    init_from: str = ""
+    """The ladder as a curriculum: a run directory of the same algorithm and weights on another rung, whose final
+    networks start this run's, class group by class group (the policies always; the critics where their input has
+    this run's size: IPPO's always, MAPPO's on a rung of the same team and ore counts); this run's frames start at
+    that run's, so that its budget counts both. ``""``: from scratch. [A]"""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -140,6 +145,11 @@ def actor_vectors(experiment) -> dict[str, torch.Tensor]:
     return vectors
 
 
+def _shape(value) -> object:
+    """A state entry's shape (a loss's state holds tensors and a few sizes)."""
+    return tuple(value.shape) if torch.is_tensor(value) else value
+
+
 class _MARLLearner:
     """The run-layer learner over one BenchMARL experiment per weight (module docstring)."""
 
@@ -185,13 +195,39 @@ class _MARLLearner:
             for i, w in enumerate(config.weights)]
         self._batches = [iter(experiment.collector) for experiment in self.experiments]
         self.generation = 0
-        self.frames = 0
+        self.frames = self._start_from(config.init_from) if config.init_from else 0
         self.returns = np.full(len(config.weights), np.nan)
         self.current = np.zeros(len(config.weights))  # each weight's deterministic team's refined fraction
         self.front = {"team": np.empty(0, dtype=np.int64), "phi": np.empty((0, 2)), "phi_normalised": np.empty((0, 2)),
                       "refined_fraction": np.empty(0), "vectors": torch.empty(0, self.layout.n_agents, n_parameters())}
         self.best = np.zeros(3)  # refined fraction, phi0_norm, phi1_norm: the best of every team evaluated
         self.best_team = torch.empty(0)  # (S, D): the team behind best[0], the first to reach it
+
+    def _start_from(self, run_dir: str) -> int:
+        """Load the final networks of the run in ``run_dir`` (``init_from``) into every experiment; its frames."""
+        from moiim.run.directory import CHECKPOINT, read_config
+        from moiim.run.storage import load_checkpoint
+
+        algorithm, values = read_config(run_dir)
+        earlier = MARLConfig.from_dict(values)
+        if algorithm != self.ALGORITHM or earlier.weights != self.config.weights:
+            raise ValueError(f"MARLConfig.init_from={run_dir!r} is invalid: it holds a run of {algorithm} with weights "
+                             f"{earlier.weights}; expected {self.ALGORITHM} with this run's {self.config.weights}")
+        state = load_checkpoint(f"{run_dir}/{CHECKPOINT}")
+        if state["frames"] >= self.config.total_frames:
+            raise ValueError(f"MARLConfig.total_frames={self.config.total_frames} is invalid: the run it starts from "
+                             f"({run_dir}) already played {state['frames']} frames; expected more")
+        for experiment, saved in zip(self.experiments, state["learner"]["experiments"]):
+            for group, loss in experiment.losses.items():
+                own, theirs = loss.state_dict(), saved["losses"][group]
+                networks = {key.split(".", 1)[0] for key in own}  # actor_network_params, critic_network_params, ...
+                for network in networks:  # a network whole, where every tensor of it fits
+                    keys = [key for key in own if key.split(".", 1)[0] == network]
+                    if all(key in theirs and _shape(theirs[key]) == _shape(own[key]) for key in keys):
+                        own.update({key: theirs[key] for key in keys})
+                loss.load_state_dict(own)
+            experiment.collector.update_policy_weights_()
+        return int(state["frames"])
 
     # -- the run ------------------------------------------------------------------------------------------------
     def start(self) -> None:

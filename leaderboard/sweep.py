@@ -39,6 +39,7 @@ from tqdm.auto import tqdm
 
 from baselines.learners import LEARNERS, learner_spec
 from mining_env.config import PRESETS as ENV_PRESETS
+from mining_env.config import rung_of
 from moiim.run import directory
 from moiim.run.storage import write_json_atomic
 
@@ -78,12 +79,22 @@ class RunSpec:
     def directory(self, root: str | Path) -> Path:
         return Path(root) / self.preset / self.learner / f"seed{self.seed}"
 
-    def config(self):
-        """The learner's config of this run: its preset for ``self.preset``, this seed and these frames."""
+    def config(self, root: str | Path | None = None):
+        """The learner's config of this run: its preset for ``self.preset``, this seed and these frames; a learner
+        that starts from another run (``LearnerSpec.starts_from``) starts from that run under ``root``, which
+        must have finished."""
         control = {"seed": self.seed, "total_frames": self.frames}
         if self.checkpoint_every is not None:
             control["checkpoint_every"] = self.checkpoint_every
-        return learner_spec(self.learner).preset(self.preset, **control)
+        spec = learner_spec(self.learner)
+        if spec.starts_from is not None:
+            learner, rung = spec.starts_from
+            earlier = RunSpec(learner, rung + self.preset.removeprefix(rung_of(self.preset)), self.seed, 1)
+            if root is None or not (earlier.directory(root) / DONE).exists():
+                raise ValueError(f"{self.learner} on {self.preset} seed {self.seed} starts from {learner}'s run on "
+                                 f"{earlier.preset}, which has not finished under {root}; sweep it first")
+            control["init_from"] = str(earlier.directory(root))
+        return spec.preset(self.preset, **control)
 
 
 def grid(learners: Iterable[str], presets: Iterable[str], seeds: Iterable[int], frames: int,
@@ -108,7 +119,7 @@ def run_one(spec: RunSpec, root: str) -> dict[str, Any]:
         return {"run": str(out), "status": "skipped", "frames": played_frames(out), "seconds": 0.0}
     torch.set_num_threads(1)
     started = time.perf_counter()
-    learner_spec(spec.learner).train(spec.config(), out, resume=True, progress=False)
+    learner_spec(spec.learner).train(spec.config(root), out, resume=True, progress=False)
     write_json_atomic(out / DONE, {"frames_asked": spec.frames, "frames": played_frames(out)})
     return {"run": str(out), "status": "done", "frames": played_frames(out), "seconds": time.perf_counter() - started}
 

@@ -88,3 +88,26 @@ def test_a_killed_run_resumes_to_the_uninterrupted_runs_files(tmp_path):
     pd.testing.assert_frame_equal(resumed.drop(columns="wall_seconds"), reference.drop(columns="wall_seconds"),
                                   check_dtype=False)
     assert (killed / "pareto_front.csv").read_bytes() == (tmp_path / "reference" / "pareto_front.csv").read_bytes()
+
+
+def test_the_ladder_as_a_curriculum_starts_from_the_lower_rungs_networks_and_frames(tmp_path):
+    from leaderboard.sweep import DONE, RunSpec
+    from moiim.run.storage import load_checkpoint, write_json_atomic as write
+
+    c1 = tmp_path / "c1" / "ippo" / "seed0"
+    train(LEARNERS["ippo"].learner, tiny("ippo", total_frames=GENERATION), c1, progress=False)
+    spec = RunSpec("ippo-curriculum", "c3", 0, 3 * GENERATION)
+    with pytest.raises(ValueError, match="starts from ippo's run on c1, which has not finished"):
+        spec.config(tmp_path)
+    write(c1 / DONE, {"frames_asked": GENERATION, "frames": GENERATION})
+    config = spec.config(tmp_path).replace(**TINY)
+    assert config.init_from == str(c1) and config.env_preset == "c3"
+    learner = LEARNERS["ippo-curriculum"].learner(config)
+    assert learner.frames == GENERATION  # the c1 run's frames count
+    earlier = LEARNERS["ippo"].learner(tiny("ippo", total_frames=GENERATION))
+    earlier.load_state_dict(load_checkpoint(c1 / "checkpoint.pt")["learner"])
+    for new, old in zip(learner.experiments, earlier.experiments):
+        a, b = actor_vectors(new), actor_vectors(old)
+        assert all(torch.equal(a[group], b[group]) for group in a)  # every class's policy, from 2 agents to 5 or 6
+    with pytest.raises(ValueError, match="holds a run of ippo with weights"):
+        LEARNERS["ippo"].learner(config.replace(weights=((1.0, 0.0),)))
