@@ -47,7 +47,7 @@ from moiim.evaluation import TeamEvaluator
 from moiim.policy import HIDDEN_SIZES, n_parameters
 from moiim.run.config import RunConfig, check_number, check_probability
 from moiim.run.directory import front_outputs
-from moiim.run.fronts import front_indices, hypervolume
+from moiim.run.fronts import RunningFront, hypervolume
 from moiim.validation import check, is_int
 
 WEIGHTS = ((1.0, 0.0), (0.75, 0.25), (0.5, 0.5), (0.25, 0.75), (0.0, 1.0))
@@ -198,10 +198,7 @@ class _MARLLearner:
         self.frames = self._start_from(config.init_from) if config.init_from else 0
         self.returns = np.full(len(config.weights), np.nan)
         self.current = np.zeros(len(config.weights))  # each weight's deterministic team's refined fraction
-        self.front = {"team": np.empty(0, dtype=np.int64), "phi": np.empty((0, 2)), "phi_normalised": np.empty((0, 2)),
-                      "refined_fraction": np.empty(0), "vectors": torch.empty(0, self.layout.n_agents, n_parameters())}
-        self.best = np.zeros(3)  # refined fraction, phi0_norm, phi1_norm: the best of every team evaluated
-        self.best_team = torch.empty(0)  # (S, D): the team behind best[0], the first to reach it
+        self.front = RunningFront(self.layout.n_agents, n_parameters())
 
     def _start_from(self, run_dir: str) -> int:
         """Load the final networks of the run in ``run_dir`` (``init_from``) into every experiment; its frames."""
@@ -240,18 +237,7 @@ class _MARLLearner:
         evaluation = self.evaluator.evaluate(np.tile(self.classes, (len(teams), 1)), teams.reshape(-1, n_parameters()))
         self.frames += len(self.experiments) * self.config.n_envs * self.env.max_steps + evaluation.frames
         self.current = evaluation.refined_fraction
-        top = int(np.argmax(evaluation.refined_fraction))
-        if evaluation.refined_fraction[top] > self.best[0] or not len(self.best_team):
-            self.best_team = teams[top].clone()
-        self.best = np.maximum(self.best, [evaluation.refined_fraction.max(), *evaluation.phi_normalised.max(axis=0)])
-        played = self.generation * len(teams) + np.arange(len(teams))  # every evaluated team's number
-        merged = {"team": np.concatenate([self.front["team"], played]),
-                  "phi": np.vstack([self.front["phi"], evaluation.phi]),
-                  "phi_normalised": np.vstack([self.front["phi_normalised"], evaluation.phi_normalised]),
-                  "refined_fraction": np.concatenate([self.front["refined_fraction"], evaluation.refined_fraction]),
-                  "vectors": torch.cat([self.front["vectors"], teams])}
-        keep = front_indices(merged["phi_normalised"])
-        self.front = {name: value[keep] for name, value in merged.items()}
+        self.front.add(evaluation.phi, evaluation.phi_normalised, evaluation.refined_fraction, teams)
         self.generation += 1
 
     @staticmethod
@@ -283,10 +269,10 @@ class _MARLLearner:
         return torch.stack([vectors[CLASS_NAMES[c]] for c in self.classes])
 
     def metrics_row(self) -> dict[str, Any]:
-        points = self.front["phi_normalised"]
-        row = {"best_refined_fraction": float(self.best[0]), "mean_refined_fraction": float(self.current.mean()),
-               "hypervolume": hypervolume(points), "best_phi0_normalised": float(self.best[1]),
-               "best_phi1_normalised": float(self.best[2]), "front_size": len(points)}
+        front = self.front
+        row = {"best_refined_fraction": float(front.best[0]), "mean_refined_fraction": float(self.current.mean()),
+               "hypervolume": hypervolume(front.phi_normalised), "best_phi0_normalised": float(front.best[1]),
+               "best_phi1_normalised": float(front.best[2]), "front_size": len(front.phi)}
         for i in range(len(self.experiments)):
             row[f"refined_w{i}"] = float(self.current[i])
             row[f"return_w{i}"] = float(self.returns[i])
@@ -294,10 +280,10 @@ class _MARLLearner:
 
     def pareto_front(self) -> tuple[pd.DataFrame, dict]:
         """The non-dominated teams of every team evaluated (one per distinct point), by the first objective."""
-        n = len(self.front["phi"])
-        return front_outputs(self.front["phi"], self.front["phi_normalised"], self.front["refined_fraction"],
-                             np.tile(self.classes, (n, 1)), self.front["vectors"], (self.classes, self.best_team),
-                             teams=self.front["team"])
+        front = self.front
+        return front_outputs(front.phi, front.phi_normalised, front.refined_fraction,
+                             np.tile(self.classes, (len(front.phi), 1)), front.vectors,
+                             (self.classes, front.best_team[0]), teams=front.team)
 
     # -- checkpoints --------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -315,9 +301,7 @@ class _MARLLearner:
                           "has_gauss": int(has_gauss), "cached": float(cached), "kind": kind},
             "python_rng": list(random.getstate()[1]),
             "returns": torch.from_numpy(self.returns.copy()), "current": torch.from_numpy(self.current.copy()),
-            "best": torch.from_numpy(self.best.copy()), "best_team": self.best_team.clone(),
-            "front": {name: value.clone() if isinstance(value, torch.Tensor) else torch.from_numpy(value.copy())
-                      for name, value in self.front.items()},
+            "front": self.front.state_dict(),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -335,10 +319,7 @@ class _MARLLearner:
                              rng["cached"]))
         random.setstate((3, tuple(state["python_rng"]), None))
         self.returns, self.current = state["returns"].numpy().copy(), state["current"].numpy().copy()
-        self.best = state["best"].numpy().copy()
-        self.best_team = state["best_team"].clone()
-        self.front = {name: value.clone() if name == "vectors" else value.numpy().copy()
-                      for name, value in state["front"].items()}
+        self.front.load_state_dict(state["front"])
 
 
 class IPPOLearner(_MARLLearner):

@@ -60,7 +60,7 @@ from moiim.evaluation import TeamEvaluator
 from moiim.policy import n_parameters, random_vectors
 from moiim.run.config import check_number
 from moiim.run.directory import front_outputs
-from moiim.run.fronts import front_indices, hypervolume
+from moiim.run.fronts import RunningFront, hypervolume
 from moiim.validation import check, is_int
 
 
@@ -103,7 +103,8 @@ class MRLConfig(PolicyGradientConfig):
 
 class MRLLearner:
     ALGORITHM = "mrl"
-    CHECKPOINT_FORMAT = 1
+    CHECKPOINT_FORMAT = 2
+    """2: the front of the island teams as ``moiim.run.fronts.RunningFront``'s state."""
 
     def __init__(self, config: MRLConfig):
         self.config = config
@@ -124,10 +125,7 @@ class MRLLearner:
         self.island_fitness = np.zeros((N_CLASSES, config.n_islands))
         self.landed = np.zeros((N_CLASSES, config.n_islands), dtype=np.int64)
         self.last: dict[str, np.ndarray] = {}
-        self.front = {"team": np.empty(0, dtype=np.int64), "phi": np.empty((0, 2)),
-                      "phi_normalised": np.empty((0, 2)), "refined_fraction": np.empty(0),
-                      "vectors": torch.empty(0, self.layout.n_agents, n_parameters())}
-        self.teams_played = 0
+        self.front = RunningFront(self.layout.n_agents, n_parameters())
         self.generation = 0
         self.frames = 0
 
@@ -246,15 +244,8 @@ class MRLLearner:
         evaluation = self.evaluator.evaluate(np.tile(self.classes, (n, 1)), vectors)
         self.frames += evaluation.frames
         self.last = {name: getattr(evaluation, name) for name in ("phi", "phi_normalised", "refined_fraction")}
-        played = np.arange(self.teams_played, self.teams_played + n)
-        self.teams_played += n
-        merged = {"team": np.concatenate([self.front["team"], played]),
-                  "phi": np.vstack([self.front["phi"], evaluation.phi]),
-                  "phi_normalised": np.vstack([self.front["phi_normalised"], evaluation.phi_normalised]),
-                  "refined_fraction": np.concatenate([self.front["refined_fraction"], evaluation.refined_fraction]),
-                  "vectors": torch.cat([self.front["vectors"], vectors.reshape(n, len(self.classes), -1)])}
-        keep = front_indices(merged["phi_normalised"])
-        self.front = {name: value[keep] for name, value in merged.items()}
+        self.front.add(evaluation.phi, evaluation.phi_normalised, evaluation.refined_fraction,
+                       vectors.reshape(n, len(self.classes), -1))
 
     # -- reporting --------------------------------------------------------------------------------------------
     def metrics_row(self) -> dict[str, Any]:
@@ -262,9 +253,9 @@ class MRLLearner:
         best = int(np.argmax(refined))
         row: dict[str, Any] = {
             "best_refined_fraction": float(refined[best]), "mean_refined_fraction": float(refined.mean()),
-            "hypervolume": hypervolume(self.front["phi_normalised"]),
+            "hypervolume": hypervolume(self.front.phi_normalised),
             "best_phi0_normalised": float(phi[:, 0].max()), "best_phi1_normalised": float(phi[:, 1].max()),
-            "front_size": len(self.front["phi"]), "best_island": best}
+            "front_size": len(self.front.phi), "best_island": best}
         for i in range(self.config.n_islands):
             row[f"refined_fraction_island{i}"] = float(refined[i])
         for c, name in enumerate(CLASS_NAMES):
@@ -277,12 +268,12 @@ class MRLLearner:
 
     def pareto_front(self) -> tuple[pd.DataFrame, dict]:
         """The non-dominated island teams of every step so far (one per distinct point), by the first objective."""
-        n = len(self.front["phi"])
+        front = self.front
         best = int(np.argmax(self.last["refined_fraction"]))  # the best island's team of the last report
         best_team = self._island_teams().reshape(self.config.n_islands, len(self.classes), -1)[best]
-        return front_outputs(self.front["phi"], self.front["phi_normalised"], self.front["refined_fraction"],
-                             np.tile(self.classes, (n, 1)), self.front["vectors"], (self.classes, best_team),
-                             teams=self.front["team"])
+        return front_outputs(front.phi, front.phi_normalised, front.refined_fraction,
+                             np.tile(self.classes, (len(front.phi), 1)), front.vectors, (self.classes, best_team),
+                             teams=front.team)
 
     # -- checkpoints ------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -292,18 +283,17 @@ class MRLLearner:
 
         return {"rng": self.rng.bit_generator.state, "w": torch.from_numpy(self.w.copy()),
                 "island_fitness": torch.from_numpy(self.island_fitness.copy()),
-                "landed": torch.from_numpy(self.landed.copy()), "teams_played": self.teams_played,
+                "landed": torch.from_numpy(self.landed.copy()),
                 "last": {k: torch.from_numpy(np.array(v)) for k, v in self.last.items()},
-                "front": {k: v.clone() if isinstance(v, torch.Tensor) else torch.from_numpy(v.copy())
-                          for k, v in self.front.items()},
+                "front": self.front.state_dict(),
                 "models": [[policy(model) for model in per_class] for per_class in self.models]}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.rng.bit_generator.state = state["rng"]
         self.w, self.island_fitness = state["w"].numpy().copy(), state["island_fitness"].numpy().copy()
-        self.landed, self.teams_played = state["landed"].numpy().copy(), state["teams_played"]
+        self.landed = state["landed"].numpy().copy()
         self.last = {k: v.numpy().copy() for k, v in state["last"].items()}
-        self.front = {k: v.clone() if k == "vectors" else v.numpy().copy() for k, v in state["front"].items()}
+        self.front.load_state_dict(state["front"])
         for per_class, states in zip(self.models, state["models"]):
             for model, saved in zip(per_class, states):
                 model.policy.load_state_dict(saved["policy"])

@@ -32,7 +32,7 @@ from moiim.evaluation import TeamEvaluator
 from moiim.policy import n_parameters, random_vectors
 from moiim.run.config import RunConfig, check_number
 from moiim.run.directory import front_outputs
-from moiim.run.fronts import front_indices, hypervolume
+from moiim.run.fronts import RunningFront, hypervolume
 from moiim.validation import check, is_int
 
 
@@ -82,12 +82,8 @@ class RandomSearchLearner:
         self.generation = 0
         self.frames = 0
         self.teams = 0
-        self.best = np.zeros(3)  # refined fraction, phi0_norm, phi1_norm: the best of any team so far
         self.batch_mean = 0.0
-        self.best_team = torch.empty(0)  # (S, D): the team behind best[0], the first to reach it
-        self.front = {"team": np.empty(0, dtype=np.int64), "phi": np.empty((0, 2)), "phi_normalised": np.empty((0, 2)),
-                      "refined_fraction": np.empty(0), "vectors": torch.empty(0, self.layout.n_agents,
-                                                                              n_parameters())}
+        self.front = RunningFront(self.layout.n_agents, n_parameters())
 
     def start(self) -> None:
         self.step()
@@ -106,45 +102,30 @@ class RandomSearchLearner:
             vectors = vectors.reshape(batch, N_CLASSES, -1)[:, self.classes].reshape(batch * self.layout.n_agents, -1)
         evaluation = self.evaluator.evaluate(np.tile(self.classes, (batch, 1)), vectors)
         self.frames += evaluation.frames
-        played = np.arange(self.teams, self.teams + batch)  # every team's number in the order of play
         self.teams += batch
         self.generation += 1
         self.batch_mean = float(evaluation.refined_fraction.mean())
-        top = int(np.argmax(evaluation.refined_fraction))
-        if evaluation.refined_fraction[top] > self.best[0] or not len(self.best_team):
-            self.best_team = vectors.reshape(batch, self.layout.n_agents, -1)[top].clone()
-        self.best = np.maximum(self.best, [evaluation.refined_fraction.max(), *evaluation.phi_normalised.max(axis=0)])
-        merged = {"team": np.concatenate([self.front["team"], played]),
-                  "phi": np.vstack([self.front["phi"], evaluation.phi]),
-                  "phi_normalised": np.vstack([self.front["phi_normalised"], evaluation.phi_normalised]),
-                  "refined_fraction": np.concatenate([self.front["refined_fraction"], evaluation.refined_fraction]),
-                  "vectors": torch.cat([self.front["vectors"], vectors.reshape(batch, self.layout.n_agents, -1)])}
-        keep = front_indices(merged["phi_normalised"])
-        self.front = {name: value[keep] for name, value in merged.items()}
+        self.front.add(evaluation.phi, evaluation.phi_normalised, evaluation.refined_fraction,
+                       vectors.reshape(batch, self.layout.n_agents, -1))
 
     def metrics_row(self) -> dict[str, Any]:
-        points = self.front["phi_normalised"]
-        return {"best_refined_fraction": float(self.best[0]), "mean_refined_fraction": self.batch_mean,
-                "hypervolume": hypervolume(points), "best_phi0_normalised": float(self.best[1]),
-                "best_phi1_normalised": float(self.best[2]), "front_size": len(points)}
+        front = self.front
+        return {"best_refined_fraction": float(front.best[0]), "mean_refined_fraction": self.batch_mean,
+                "hypervolume": hypervolume(front.phi_normalised), "best_phi0_normalised": float(front.best[1]),
+                "best_phi1_normalised": float(front.best[2]), "front_size": len(front.phi)}
 
     def pareto_front(self) -> tuple[pd.DataFrame, dict]:
         """The non-dominated teams of every team played (one per distinct point), by the first objective."""
-        n = len(self.front["phi"])
-        return front_outputs(self.front["phi"], self.front["phi_normalised"], self.front["refined_fraction"],
-                             np.tile(self.classes, (n, 1)), self.front["vectors"], (self.classes, self.best_team),
-                             teams=self.front["team"])
+        front = self.front
+        return front_outputs(front.phi, front.phi_normalised, front.refined_fraction,
+                             np.tile(self.classes, (len(front.phi), 1)), front.vectors,
+                             (self.classes, front.best_team[0]), teams=front.team)
 
     def state_dict(self) -> dict[str, Any]:
         return {"generator": self.generator.get_state(), "teams": self.teams, "batch_mean": self.batch_mean,
-                "best": torch.from_numpy(self.best.copy()), "best_team": self.best_team.clone(),
-                "front": {name: value.clone() if isinstance(value, torch.Tensor) else torch.from_numpy(value.copy())
-                          for name, value in self.front.items()}}
+                "front": self.front.state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.generator.set_state(state["generator"])
         self.teams, self.batch_mean = state["teams"], state["batch_mean"]
-        self.best = state["best"].numpy().copy()
-        self.best_team = state["best_team"].clone()
-        self.front = {name: value.clone() if name == "vectors" else value.numpy().copy()
-                      for name, value in state["front"].items()}
+        self.front.load_state_dict(state["front"])

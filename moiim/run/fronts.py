@@ -10,6 +10,7 @@ from typing import Any
 
 import moocore
 import numpy as np
+import torch
 
 HV_REFERENCE = (-0.1, -0.1)
 """Reference point of the hypervolume of normalised Phi (spec 5) [A]: 10 % beyond the worst value of each
@@ -65,3 +66,48 @@ def team_metrics(phi_normalised: np.ndarray, refined_fraction: np.ndarray) -> di
             "best_phi0_normalised": float(phi_normalised[:, 0].max()),
             "best_phi1_normalised": float(phi_normalised[:, 1].max()),
             "front_size": len(pareto_front(phi_normalised))}
+
+
+class RunningFront:
+    """The non-dominated teams of every team a learner has played so far (one per distinct point, by the first
+    objective), with their weights, and its best team so far: the front and best team of a learner that keeps no
+    population of its own (random search, MRL's island teams, the deep MARL rows' deterministic teams)."""
+
+    def __init__(self, team_size: int, dim: int):
+        self.team = np.empty(0, dtype=np.int64)
+        """Each front team's number in the order of play."""
+        self.phi, self.phi_normalised = np.empty((0, 2)), np.empty((0, 2))
+        self.refined_fraction = np.empty(0)
+        self.vectors = torch.empty(0, team_size, dim)
+        self.played = 0
+        self.best = np.zeros(3)
+        """The best refined fraction, ``phi0_norm`` and ``phi1_norm`` of any team so far (each its own team's)."""
+        self.best_team = torch.empty(0, team_size, dim)
+        """``(1, S, D)``: the first team to reach ``best[0]``."""
+
+    def add(self, phi: np.ndarray, phi_normalised: np.ndarray, refined_fraction: np.ndarray,
+            vectors: torch.Tensor) -> None:
+        """Teams just played, ``vectors (n, S, D)``."""
+        top = int(np.argmax(refined_fraction))
+        if refined_fraction[top] > self.best[0] or not len(self.best_team):
+            self.best_team = vectors[top:top + 1].clone()
+        self.best = np.maximum(self.best, [refined_fraction.max(), *np.asarray(phi_normalised).max(axis=0)])
+        team = np.concatenate([self.team, np.arange(self.played, self.played + len(phi))])
+        merged = (np.vstack([self.phi, phi]), np.vstack([self.phi_normalised, phi_normalised]),
+                  np.concatenate([self.refined_fraction, refined_fraction]), torch.cat([self.vectors, vectors]))
+        keep = front_indices(merged[1])
+        self.team = team[keep]
+        self.phi, self.phi_normalised, self.refined_fraction, self.vectors = (value[keep] for value in merged)
+        self.played += len(phi)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"team": torch.from_numpy(self.team.copy()), "phi": torch.from_numpy(self.phi.copy()),
+                "phi_normalised": torch.from_numpy(self.phi_normalised.copy()),
+                "refined_fraction": torch.from_numpy(self.refined_fraction.copy()), "vectors": self.vectors.clone(),
+                "played": self.played, "best": torch.from_numpy(self.best.copy()), "best_team": self.best_team.clone()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for name in ("team", "phi", "phi_normalised", "refined_fraction", "best"):
+            setattr(self, name, state[name].numpy().copy())
+        self.vectors, self.best_team = state["vectors"].clone(), state["best_team"].clone()
+        self.played = state["played"]

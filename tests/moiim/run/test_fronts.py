@@ -59,3 +59,22 @@ def test_team_metrics_known_answer():
 def test_bad_points_are_rejected(bad):
     with pytest.raises(ValueError, match="points"):
         hypervolume(bad)
+
+
+def test_a_running_front_keeps_the_non_dominated_teams_and_the_first_best_team_through_a_round_trip():
+    import torch
+
+    from moiim.run.fronts import RunningFront
+
+    front = RunningFront(team_size=2, dim=3)
+    teams = torch.arange(4 * 2 * 3, dtype=torch.float32).reshape(4, 2, 3)
+    front.add(np.array([[1.0, 0.0], [0.0, 1.0]]), np.array([[0.5, 0.0], [0.0, 0.5]]), np.array([0.25, 0.25]),
+              teams[:2])
+    front.add(np.array([[2.0, 2.0], [0.1, 0.1]]), np.array([[0.6, 0.6], [0.1, 0.1]]), np.array([0.25, 0.125]),
+              teams[2:])
+    assert front.team.tolist() == [2] and front.played == 4  # (0.6, 0.6) dominates the rest
+    assert torch.equal(front.vectors, teams[2:3]) and front.best.tolist() == [0.25, 0.6, 0.6]
+    assert torch.equal(front.best_team, teams[0:1])  # the first team to refine 0.25, not a later equal one
+    again = RunningFront(2, 3)
+    again.load_state_dict(front.state_dict())
+    assert again.team.tolist() == [2] and torch.equal(again.best_team, front.best_team) and again.played == 4
