@@ -46,8 +46,7 @@ from mining_env.config import CLASS_NAMES, layout_for_seed
 from moiim.evaluation import TeamEvaluator
 from moiim.policy import HIDDEN_SIZES, n_parameters
 from moiim.run.config import RunConfig, check_number, check_probability
-from moiim.run.directory import front_outputs
-from moiim.run.fronts import RunningFront, hypervolume
+from moiim.run.fronts import RunningFront
 from moiim.validation import check, is_int
 
 WEIGHTS = ((1.0, 0.0), (0.75, 0.25), (0.5, 0.5), (0.25, 0.75), (0.0, 1.0))
@@ -269,10 +268,7 @@ class _MARLLearner:
         return torch.stack([vectors[CLASS_NAMES[c]] for c in self.classes])
 
     def metrics_row(self) -> dict[str, Any]:
-        front = self.front
-        row = {"best_refined_fraction": float(front.best[0]), "mean_refined_fraction": float(self.current.mean()),
-               "hypervolume": hypervolume(front.phi_normalised), "best_phi0_normalised": float(front.best[1]),
-               "best_phi1_normalised": float(front.best[2]), "front_size": len(front.phi)}
+        row = self.front.team_metrics(self.current.mean())
         for i in range(len(self.experiments)):
             row[f"refined_w{i}"] = float(self.current[i])
             row[f"return_w{i}"] = float(self.returns[i])
@@ -280,10 +276,7 @@ class _MARLLearner:
 
     def pareto_front(self) -> tuple[pd.DataFrame, dict]:
         """The non-dominated teams of every team evaluated (one per distinct point), by the first objective."""
-        front = self.front
-        return front_outputs(front.phi, front.phi_normalised, front.refined_fraction,
-                             np.tile(self.classes, (len(front.phi), 1)), front.vectors,
-                             (self.classes, front.best_team[0]), teams=front.team)
+        return self.front.outputs(self.classes)
 
     # -- checkpoints --------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

@@ -31,8 +31,7 @@ from mining_env.config import N_CLASSES, layout_for_seed
 from moiim.evaluation import TeamEvaluator
 from moiim.policy import n_parameters, random_vectors
 from moiim.run.config import RunConfig, check_number
-from moiim.run.directory import front_outputs
-from moiim.run.fronts import RunningFront, hypervolume
+from moiim.run.fronts import RunningFront
 from moiim.validation import check, is_int
 
 
@@ -109,17 +108,11 @@ class RandomSearchLearner:
                        vectors.reshape(batch, self.layout.n_agents, -1))
 
     def metrics_row(self) -> dict[str, Any]:
-        front = self.front
-        return {"best_refined_fraction": float(front.best[0]), "mean_refined_fraction": self.batch_mean,
-                "hypervolume": hypervolume(front.phi_normalised), "best_phi0_normalised": float(front.best[1]),
-                "best_phi1_normalised": float(front.best[2]), "front_size": len(front.phi)}
+        return self.front.team_metrics(self.batch_mean)
 
     def pareto_front(self) -> tuple[pd.DataFrame, dict]:
         """The non-dominated teams of every team played (one per distinct point), by the first objective."""
-        front = self.front
-        return front_outputs(front.phi, front.phi_normalised, front.refined_fraction,
-                             np.tile(self.classes, (len(front.phi), 1)), front.vectors,
-                             (self.classes, front.best_team[0]), teams=front.team)
+        return self.front.outputs(self.classes)
 
     def state_dict(self) -> dict[str, Any]:
         return {"generator": self.generator.get_state(), "teams": self.teams, "batch_mean": self.batch_mean,

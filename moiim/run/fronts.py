@@ -100,6 +100,21 @@ class RunningFront:
         self.phi, self.phi_normalised, self.refined_fraction, self.vectors = (value[keep] for value in merged)
         self.played += len(phi)
 
+    def team_metrics(self, mean_refined_fraction: float) -> dict[str, Any]:
+        """The team columns of a metrics row (:func:`team_metrics`'s) over every team so far, the mean refined
+        fraction given (a learner's own: its last batch's, say)."""
+        return {"best_refined_fraction": float(self.best[0]), "mean_refined_fraction": float(mean_refined_fraction),
+                "hypervolume": hypervolume(self.phi_normalised), "best_phi0_normalised": float(self.best[1]),
+                "best_phi1_normalised": float(self.best[2]), "front_size": len(self.phi)}
+
+    def outputs(self, classes: np.ndarray) -> tuple[Any, dict]:
+        """``pareto_front.csv`` and ``pareto_teams.pt`` (``moiim.run.directory.front_outputs``) of a learner whose
+        teams all have the slot ``classes (S,)``, the best team so far as its best."""
+        from moiim.run.directory import front_outputs
+
+        return front_outputs(self.phi, self.phi_normalised, self.refined_fraction, np.tile(classes, (len(self.phi), 1)),
+                             self.vectors, (classes, self.best_team[0]), teams=self.team)
+
     def state_dict(self) -> dict[str, Any]:
         return {"team": torch.from_numpy(self.team.copy()), "phi": torch.from_numpy(self.phi.copy()),
                 "phi_normalised": torch.from_numpy(self.phi_normalised.copy()),
