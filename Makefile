@@ -27,20 +27,25 @@ bench: $(STAMP)
 	$(PY) benchmarks/training.py
 	$(PY) benchmarks/training_baselines.py
 	$(PY) benchmarks/sweep_scaling.py
+	$(PY) benchmarks/marl.py
 
 # The paper's figures and the leaderboard page, redrawn from the stored results (leaderboard/results) in seconds.
 figures: $(STAMP)
 	$(PY) -m leaderboard figures
 	$(PY) -m leaderboard build --readme README.md
 
-# Every run behind the stored results, then their scores, figures and page: about 10 CPU-hours, i.e. 5 hours
-# with the default two workers (README, "The leaderboard"). Add RAY=auto to run the sweeps on a Ray cluster.
+# Every run behind the stored results, then their scores, figures and page: about 10 CPU-hours per task family
+# (README, "The leaderboard"), i.e. 5 hours each with the default two workers. Add RAY=auto for a Ray cluster.
 WORKERS ?= 2
 SWEEP = $(PY) -m leaderboard sweep --workers $(WORKERS) $(if $(RAY),--ray $(RAY))
+C3 = moiim moiim-tuned nsga2 spea2 moaim mrl ippo random-search
+C4 = moiim moiim-uniform moiim-uniform-pf moiim-chebyshev moiim-tuned
 paper: $(STAMP)
-	$(SWEEP) --presets c3 --learners moiim moiim-tuned nsga2 spea2 moaim mrl random-search --seeds 0 1 2 3 4 --frames 1.5e6
-	$(SWEEP) --presets c3 --learners moaim --seeds 0 1 --frames 7e6 --root runs/long
-	$(SWEEP) --presets c4 --learners moiim moiim-uniform moiim-uniform-pf moiim-chebyshev moiim-tuned --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c3 c3-wholemap --learners $(C3) --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c3 c3-wholemap --learners moaim --seeds 0 1 --frames 7e6 --root runs/long
+	$(SWEEP) --presets c4 --learners $(C4) --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c4-wholemap --learners $(C4) nsga2 spea2 moaim mrl ippo random-search --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c1 c1-wholemap c2 c2-wholemap c4 --learners ippo --seeds 0 1 2 3 4 --frames 1.5e6
 	$(PY) -m leaderboard score runs/sweep
 	$(PY) -m leaderboard score runs/long --label 7M
 	$(MAKE) figures
