@@ -14,8 +14,9 @@ Three rates, measured in one run on one torch thread, each after a warm-up itera
   agents play their class's random actor (``moiim.policy.GroupedPolicyStack``: each actor once, all its rows in one
   product), no learning.
 
-It prints each rate and the two ratios the issue of the deep MARL rows asks for: IPPO batched over IPPO through
-PettingZoo (target at least 10), and over the engine's rollouts (target at least 0.3).
+It prints each rate and two ratios: IPPO batched over IPPO through PettingZoo (what the batched engine buys a deep
+MARL learner; the aim is at least 10), and over the engine's rollouts (what PPO's updates leave of the engine's
+rate; the aim is at least 0.3).
 """
 
 from __future__ import annotations

@@ -21,8 +21,8 @@ data whose actions vary?
 
 It prints the mean class utility per agent-step of each class in each team, the fraction refined, and for the
 actors ``toward_<class>`` (``moiim.diagnostics.toward_ore`` on 20,000 states drawn from the class's buffer: 1 for
-the go-to-ore policy, 0.25 for a constant heading where every quadrant is sensed). Issue 10's acceptance check:
-a DDPG actor earns at least the go-to-ore policy's utility.
+the go-to-ore policy, 0.25 for a constant heading where every quadrant is sensed). The check that the
+findings apply: a DDPG actor earns at least the go-to-ore policy's utility.
 """
 
 from __future__ import annotations
