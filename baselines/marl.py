@@ -77,6 +77,9 @@ class MARLConfig(RunConfig):
     """PPO's clipping (BenchMARL's default)."""
     entropy_coef: float = 0.0
     """Entropy bonus (BenchMARL's default)."""
+    normalize_advantage: bool = False
+    """Standardise each minibatch's advantages, as CleanRL's and SB3's PPO do (``ClipPPOLoss``'s option, which
+    BenchMARL's IPPO and MAPPO leave off: the default keeps BenchMARL's algorithm as it is). [A]"""
     max_grad_norm: float = 0.5
     """Gradients are clipped to this norm (``clip_grad_val``; BenchMARL's default, 5, let the policy's weights
     reach NaN within 1 M frames on ``c1-wholemap`` at this ``lr``; 0.5 is CleanRL's and SB3's PPO default). [A]"""
@@ -107,6 +110,8 @@ class MARLConfig(RunConfig):
         check_number(owner, "lr", self.lr, 0.0)
         check_number(owner, "utility_coef", self.utility_coef, 0.0, strict=False)
         check_number(owner, "entropy_coef", self.entropy_coef, 0.0, strict=False)
+        check(owner, "normalize_advantage", self.normalize_advantage, isinstance(self.normalize_advantage, bool),
+              "expected true or false")
         check_number(owner, "clip_epsilon", self.clip_epsilon, 0.0)
         check_number(owner, "max_grad_norm", self.max_grad_norm, 0.0)
         check_probability(owner, "gamma", self.gamma)
@@ -192,6 +197,9 @@ class _MARLLearner:
                        model_config=copy.deepcopy(actor), critic_model_config=copy.deepcopy(critic),
                        seed=config.seed * 100 + i, config=copy.deepcopy(settings))
             for i, w in enumerate(config.weights)]
+        for experiment in self.experiments:
+            for loss in experiment.losses.values():
+                loss.normalize_advantage = config.normalize_advantage
         self._batches = [iter(experiment.collector) for experiment in self.experiments]
         self.generation = 0
         self.frames = self._start_from(config.init_from) if config.init_from else 0

@@ -111,3 +111,15 @@ def test_the_ladder_as_a_curriculum_starts_from_the_lower_rungs_networks_and_fra
         assert all(torch.equal(a[group], b[group]) for group in a)  # every class's policy, from 2 agents to 5 or 6
     with pytest.raises(ValueError, match="holds a run of ippo with weights"):
         LEARNERS["ippo"].learner(config.replace(weights=((1.0, 0.0),)))
+
+
+def test_normalize_advantage_changes_the_update_and_only_the_update():
+    plain = LEARNERS["ippo"].learner(tiny("ippo", total_frames=GENERATION))
+    before = actor_vectors(plain.experiments[0])
+    plain.step()
+    normalised = LEARNERS["ippo"].learner(tiny("ippo", total_frames=GENERATION, normalize_advantage=True))
+    assert all(torch.equal(before[g], v) for g, v in actor_vectors(normalised.experiments[0]).items())
+    assert {loss.normalize_advantage for e in normalised.experiments for loss in e.losses.values()} == {True}
+    normalised.step()
+    after, other = actor_vectors(plain.experiments[0]), actor_vectors(normalised.experiments[0])
+    assert all(not torch.equal(before[g], after[g]) and not torch.equal(after[g], other[g]) for g in after)
