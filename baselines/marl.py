@@ -75,11 +75,15 @@ class MARLConfig(RunConfig):
     """GAE's lambda (BenchMARL's default)."""
     clip_epsilon: float = 0.2
     """PPO's clipping (BenchMARL's default)."""
-    entropy_coef: float = 0.0
-    """Entropy bonus (BenchMARL's default)."""
+    entropy_coef: float = 0.001
+    """Entropy bonus. BenchMARL's default, 0, lets the policies' spread collapse early: with one weight on
+    ``c1-wholemap`` (1.5 M frames) IPPO refines 62.5 % of layouts 0 and 1 at 0, 87.5 and 75 % at 0.001, 37.5 % of
+    layout 0 at 0.01 (docs/findings.md). [A]"""
     normalize_advantage: bool = False
-    """Standardise each minibatch's advantages, as CleanRL's and SB3's PPO do (``ClipPPOLoss``'s option, which
-    BenchMARL's IPPO and MAPPO leave off: the default keeps BenchMARL's algorithm as it is). [A]"""
+    """Standardise each minibatch's advantages over all its agent-steps of the class (whose agents share one
+    policy), as CleanRL's and SB3's PPO do (``ClipPPOLoss``'s option, which BenchMARL's IPPO and MAPPO leave off:
+    the default keeps BenchMARL's algorithm as it is: on ``c1-wholemap`` layout 0 it refines 62.5 % at entropy 0,
+    as without it, and 50 % at 0.001). [A]"""
     max_grad_norm: float = 0.5
     """Gradients are clipped to this norm (``clip_grad_val``; BenchMARL's default, 5, let the policy's weights
     reach NaN within 1 M frames on ``c1-wholemap`` at this ``lr``; 0.5 is CleanRL's and SB3's PPO default). [A]"""
