@@ -35,20 +35,24 @@ figures: $(STAMP)
 	$(PY) -m leaderboard build --readme README.md
 
 # Every run behind the stored results, then their scores, figures and page: about 10 CPU-hours per task family
-# (README, "The leaderboard"), i.e. 5 hours each with the default two workers. Add RAY=auto for a Ray cluster.
+# for the evolutionary rows and 20 more for the deep MARL rows (README, "The leaderboard"), halved by the default
+# two workers. Add RAY=auto for a Ray cluster.
 WORKERS ?= 2
 SWEEP = $(PY) -m leaderboard sweep --workers $(WORKERS) $(if $(RAY),--ray $(RAY))
-C3 = moiim moiim-tuned nsga2 spea2 moaim mrl ippo random-search
+C3 = moiim moiim-tuned nsga2 spea2 moaim mrl ippo mappo random-search
 C4 = moiim moiim-uniform moiim-uniform-pf moiim-chebyshev moiim-tuned
 paper: $(STAMP)
 	$(SWEEP) --presets c3 c3-wholemap --learners $(C3) --seeds 0 1 2 3 4 --frames 1.5e6
 	$(SWEEP) --presets c3 c3-wholemap --learners moaim --seeds 0 1 --frames 7e6 --root runs/long
 	$(SWEEP) --presets c4 --learners $(C4) --seeds 0 1 2 3 4 --frames 1.5e6
-	$(SWEEP) --presets c4-wholemap --learners $(C4) nsga2 spea2 moaim mrl ippo random-search --seeds 0 1 2 3 4 --frames 1.5e6
-	$(SWEEP) --presets c1 c1-wholemap c2 c2-wholemap c4 --learners ippo --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c4-wholemap --learners $(C4) nsga2 spea2 moaim mrl ippo mappo random-search --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c1 c1-wholemap c2 c2-wholemap c4 --learners ippo mappo --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c1-wholemap c2-wholemap --learners moiim moiim-tuned random-search --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c2 c2-wholemap c3 c3-wholemap c4 c4-wholemap --learners ippo-curriculum --seeds 0 1 2 3 4 --frames 3e6
+	$(SWEEP) --presets c3 c3-wholemap --learners ippo mappo --seeds 0 1 --frames 1e7 --root runs/long10
 	$(PY) -m leaderboard score runs/sweep
 	$(PY) -m leaderboard score runs/long --label 7M
+	$(PY) -m leaderboard score runs/long10 --label 10M
 	$(MAKE) figures
-
 clean:
 	rm -rf $(VENV) runs
