@@ -59,7 +59,6 @@ from moiim import composition
 from moiim.evaluation import TeamEvaluator
 from moiim.policy import n_parameters, random_vectors
 from moiim.run.config import check_number
-from moiim.run.directory import front_outputs
 from moiim.run.fronts import RunningFront, hypervolume
 from moiim.validation import check, is_int
 
@@ -268,12 +267,9 @@ class MRLLearner:
 
     def pareto_front(self) -> tuple[pd.DataFrame, dict]:
         """The non-dominated island teams of every step so far (one per distinct point), by the first objective."""
-        front = self.front
         best = int(np.argmax(self.last["refined_fraction"]))  # the best island's team of the last report
         best_team = self._island_teams().reshape(self.config.n_islands, len(self.classes), -1)[best]
-        return front_outputs(front.phi, front.phi_normalised, front.refined_fraction,
-                             np.tile(self.classes, (len(front.phi), 1)), front.vectors, (self.classes, best_team),
-                             teams=front.team)
+        return self.front.outputs(self.classes, best_team)
 
     # -- checkpoints ------------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

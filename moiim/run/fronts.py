@@ -12,6 +12,8 @@ import moocore
 import numpy as np
 import torch
 
+from moiim.run.directory import front_outputs
+
 HV_REFERENCE = (-0.1, -0.1)
 """Reference point of the hypervolume of normalised Phi (spec 5) [A]: 10 % beyond the worst value of each
 objective, so that a front on an axis (teams that refine one ore type only) is not scored 0 like an empty set;
@@ -107,13 +109,13 @@ class RunningFront:
                 "hypervolume": hypervolume(self.phi_normalised), "best_phi0_normalised": float(self.best[1]),
                 "best_phi1_normalised": float(self.best[2]), "front_size": len(self.phi)}
 
-    def outputs(self, classes: np.ndarray) -> tuple[Any, dict]:
+    def outputs(self, classes: np.ndarray, best_team: torch.Tensor | None = None) -> tuple[Any, dict]:
         """``pareto_front.csv`` and ``pareto_teams.pt`` (``moiim.run.directory.front_outputs``) of a learner whose
-        teams all have the slot ``classes (S,)``, the best team so far as its best."""
-        from moiim.run.directory import front_outputs
-
+        teams all have the slot ``classes (S,)``; its best team ``best_team (S, D)`` where the learner reports its
+        own (MRL: its best island's team of the last report), else the best team so far."""
+        best = self.best_team[0] if best_team is None else best_team
         return front_outputs(self.phi, self.phi_normalised, self.refined_fraction, np.tile(classes, (len(self.phi), 1)),
-                             self.vectors, (classes, self.best_team[0]), teams=self.team)
+                             self.vectors, (classes, best), teams=self.team)
 
     def state_dict(self) -> dict[str, Any]:
         return {"team": torch.from_numpy(self.team.copy()), "phi": torch.from_numpy(self.phi.copy()),
