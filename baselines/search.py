@@ -80,7 +80,6 @@ class RandomSearchLearner:
         self.generator = torch.Generator().manual_seed(config.seed)
         self.generation = 0
         self.frames = 0
-        self.teams = 0
         self.batch_mean = 0.0
         self.front = RunningFront(self.layout.n_agents, n_parameters())
 
@@ -89,10 +88,10 @@ class RandomSearchLearner:
 
     def finished(self) -> bool:
         """No whole episode is left in the budget."""
-        return self.teams >= self.config.total_frames // self.steps
+        return self.front.played >= self.config.total_frames // self.steps
 
     def step(self) -> None:
-        batch = min(self.config.batch_size, self.config.total_frames // self.steps - self.teams)
+        batch = min(self.config.batch_size, self.config.total_frames // self.steps - self.front.played)
         if batch < 1:
             raise RuntimeError("random search: no whole episode fits in the budget left")  # train() never asks
         per_team = N_CLASSES if self.config.shared_class_policy else self.layout.n_agents
@@ -101,7 +100,6 @@ class RandomSearchLearner:
             vectors = vectors.reshape(batch, N_CLASSES, -1)[:, self.classes].reshape(batch * self.layout.n_agents, -1)
         evaluation = self.evaluator.evaluate(np.tile(self.classes, (batch, 1)), vectors)
         self.frames += evaluation.frames
-        self.teams += batch
         self.generation += 1
         self.batch_mean = float(evaluation.refined_fraction.mean())
         self.front.add(evaluation.phi, evaluation.phi_normalised, evaluation.refined_fraction,
@@ -115,10 +113,10 @@ class RandomSearchLearner:
         return self.front.outputs(self.classes)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"generator": self.generator.get_state(), "teams": self.teams, "batch_mean": self.batch_mean,
+        return {"generator": self.generator.get_state(), "batch_mean": self.batch_mean,
                 "front": self.front.state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.generator.set_state(state["generator"])
-        self.teams, self.batch_mean = state["teams"], state["batch_mean"]
+        self.batch_mean = state["batch_mean"]
         self.front.load_state_dict(state["front"])
