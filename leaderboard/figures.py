@@ -32,9 +32,9 @@ def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.
     """One curve per group (label -> run directories): :func:`plot_curves` of their ``metrics.csv`` files, read
     as ``leaderboard.score`` reads a run (``curve_rows``), for run directories that are not in the stored results;
     ``references`` (``learner``, ``best_refined_end``, one row per layout) as horizontal lines."""
-    from leaderboard.score import curve_rows
+    from leaderboard.score import read_curve
 
-    curves = pd.concat([curve_rows(pd.read_csv(Path(run) / "metrics.csv"), {"learner": label, "seed": seed})
+    curves = pd.concat([read_curve(run, {"learner": label, "seed": seed})
                         for label, runs in groups.items() for seed, run in enumerate(runs)], ignore_index=True)
     if references is None:
         references = pd.DataFrame(columns=["learner", "best_refined_end"])

@@ -3,8 +3,9 @@
 ``runs.csv`` has one row per run (:data:`RUN_COLUMNS`):
 
 * ``best_refined_<B>``: the best team's refined fraction reached within ``B`` frames (0.5, 1.0, 1.5 M: the
-  running best of ``metrics.csv`` over its rows with ``frames <= B``; empty if the run stopped before ``B``), and
-  ``best_refined_end`` over the whole run;
+  running best of ``metrics.csv`` over its rows with ``frames <= B``; empty if the run stopped before ``B``, or
+  started after it: a run started from another run's networks, whose frames count the earlier run's, played
+  another rung before its first row, :func:`run_start`), and ``best_refined_end`` over the whole run;
 * ``hypervolume`` (reference point ``moiim.run.fronts.HV_REFERENCE``), ``expected_utility`` and
   ``cardinality`` of the final front (``pareto_front.csv``, normalised ``Phi``);
 * ``action_variance_<class>``: expected action variance of the class's distinct policies in the final front's
@@ -60,10 +61,16 @@ def env_version(preset: str) -> str:
     return ENV_IDS[preset].rsplit("-", 1)[1]
 
 
-def best_refined_within(metrics: pd.DataFrame, budget: float) -> float:
+def run_start(metrics: pd.DataFrame, config: dict) -> float:
+    """The frames at which a run began to play its own preset: 0, or the first row of a run started from the
+    networks of a run on another rung (``init_from``, the ladder as a curriculum), whose frames count that run's."""
+    return float(metrics["frames"].iloc[0]) if config.get("init_from") else 0.0
+
+
+def best_refined_within(metrics: pd.DataFrame, budget: float, start: float = 0.0) -> float:
     """The running best refined fraction at ``budget`` frames (``leaderboard.metrics.running_best``: the rows with
-    ``frames <= budget``); NaN if the run stopped before it."""
-    if metrics["frames"].iloc[-1] < budget:
+    ``frames <= budget``); NaN if the run stopped before it or started (``start``, :func:`run_start`) after it."""
+    if metrics["frames"].iloc[-1] < budget or budget < start:
         return math.nan
     return float(running_best(metrics, np.array([budget]))[0])
 
@@ -110,7 +117,7 @@ def score_run(run_dir: str | Path, learner: str, source: str = "sweep", states_r
     row = {"preset": preset, "learner": learner, "seed": seed, "frames": int(metrics["frames"].iloc[-1]),
            "wall_seconds": float(metrics["wall_seconds"].iloc[-1])}
     for label, budget in BUDGETS.items():
-        row[f"best_refined_{label}"] = best_refined_within(metrics, budget)
+        row[f"best_refined_{label}"] = best_refined_within(metrics, budget, run_start(metrics, config))
     row["best_refined_end"] = float(metrics["best_refined_fraction"].max())
     row.update(front_scores(front[["phi0_norm", "phi1_norm"]].to_numpy()))
     teams_path = run_dir / "pareto_teams.pt"  # optional in a submission (leaderboard.validate)
@@ -166,19 +173,26 @@ CURVE_STEP = 25_000
 KEY = ["preset", "learner", "seed"]
 
 
-def curve_rows(metrics: pd.DataFrame, key: dict) -> pd.DataFrame:
+def curve_rows(metrics: pd.DataFrame, key: dict, start: float = 0.0) -> pd.DataFrame:
     """``curves.csv`` rows of one run: the running best refined fraction (``leaderboard.metrics.running_best``)
     and, where the learner has one, ``mu``, every :data:`CURVE_STEP` frames (every ``frames / rows`` where that is
-    more, so that a run has at most one point a row) and at the run's end."""
+    more, so that a run has at most one point a row) from ``start`` (:func:`run_start`) and at the run's end."""
     end = int(metrics["frames"].iloc[-1])
     step = max(CURVE_STEP, -(-end // len(metrics)))  # never more points than the run has rows
-    grid = np.unique(np.append(np.arange(0, end + 1, step), end))  # the run's last row included
+    grid = np.arange(0, end + 1, step)
+    grid = np.unique(np.concatenate([grid[grid >= start], [int(start), end]]))  # its first and last rows included
     rows = pd.DataFrame({**key, "frames": grid, "best_refined": running_best(metrics, grid)})
     if set(MU_COLUMNS) <= set(metrics.columns):  # before the first row: its mu, the one the run started from
         idx = np.clip(np.searchsorted(metrics["frames"].to_numpy(), grid, side="right") - 1, 0, None)
         for column in MU_COLUMNS:
             rows[column] = metrics[column].to_numpy()[idx]
     return rows
+
+
+def read_curve(run_dir: str | Path, key: dict) -> pd.DataFrame:
+    """:func:`curve_rows` of the run in ``run_dir``, from where it started (:func:`run_start`)."""
+    metrics = pd.read_csv(Path(run_dir) / "metrics.csv")
+    return curve_rows(metrics, key, run_start(metrics, _config(Path(run_dir))))
 
 
 def lineage_rows(lineage: pd.DataFrame, island: int, key: dict, bounds: np.ndarray, weights: np.ndarray
@@ -221,7 +235,7 @@ def score_runs(runs: Iterable[tuple[Path, str]], source: str = "sweep", referenc
         row = score_run(run_dir, learner, source, states_root, (checks or {}).get(run_dir, ""))
         rows.append(row)
         key = {name: row[name] for name in KEY}
-        curves.append(curve_rows(pd.read_csv(Path(run_dir) / "metrics.csv"), key))
+        curves.append(read_curve(run_dir, key))
         front = pd.read_csv(Path(run_dir) / "pareto_front.csv")[["phi0_norm", "phi1_norm"]]
         fronts.append(pd.DataFrame({**key, **front}))
         lineage_path = Path(run_dir) / "lineage.csv"

@@ -29,6 +29,7 @@ def test_plot_seeds_writes_one_png_for_several_groups(tmp_path):
             run.mkdir()
             _metrics(np.arange(1, 11) * 100, scale * np.linspace(0, 1, 10) * (seed + 1) / 2).to_csv(
                 run / "metrics.csv", index=False)
+            (run / "config.json").write_text("{}")  # a run from scratch: its curve starts at 0
             groups[label].append(run)
     out = plot_seeds(groups, tmp_path / "seeds.png")
     image = matplotlib.image.imread(out)

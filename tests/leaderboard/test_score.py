@@ -10,8 +10,8 @@ import pytest
 import torch
 
 from moiim.run.directory import FRONT_COLUMNS
-from leaderboard.score import (KEY, Scores, action_variances, best_refined_within, is_finished, merge, score_run,
-                               score_runs, summarise, write_results)
+from leaderboard.score import (KEY, Scores, action_variances, best_refined_within, curve_rows, is_finished, merge,
+                               run_start, score_run, score_runs, summarise, write_results)
 from leaderboard.sweep import DONE
 from leaderboard.states import STATES_PER_SET, generate_states, states_path
 from mining_env import ENV_IDS
@@ -64,6 +64,20 @@ def test_best_refined_within_reads_the_running_best_up_to_each_budget():
                             "best_refined_fraction": [0.1, 0.3, 0.2, 0.5]})
     assert [best_refined_within(metrics, b) for b in (300_000, 500_000, 1_000_000, 1_500_000)] == [0, .1, .3, .3]
     assert math.isnan(best_refined_within(metrics.iloc[:3], 1_500_000))  # stopped at 1.1 M
+
+
+def test_a_run_started_from_another_runs_networks_is_read_from_its_own_first_row():
+    # The ladder as a curriculum: frames count the earlier run's 1.5 M on another rung, so this rung has no value
+    # at the budgets before its first row, and its curve starts there.
+    metrics = pd.DataFrame({"frames": [1_532_000, 2_000_000, 3_000_000], "best_refined_fraction": [0.25, 0.4, 0.3]})
+    assert run_start(metrics, {"init_from": ""}) == 0.0
+    start = run_start(metrics, {"init_from": "runs/c1/ippo/seed0"})
+    assert start == 1_532_000
+    assert all(math.isnan(best_refined_within(metrics, b, start)) for b in (500_000, 1_000_000, 1_500_000))
+    assert best_refined_within(metrics, 2_500_000, start) == 0.4
+    curve = curve_rows(metrics, {}, start)
+    assert curve["frames"].iloc[0] == start and curve["best_refined"].iloc[0] == 0.25
+    assert curve["frames"].iloc[-1] == 3_000_000 and curve["best_refined"].iloc[-1] == 0.4
 
 
 def test_action_variance_of_known_policies():
