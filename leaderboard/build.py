@@ -199,9 +199,16 @@ def columns_of(summary: pd.DataFrame) -> list[Column]:
     return known + [Column(m, m, _significant) for m in extra]
 
 
+def _has_budget(row: Row) -> bool:
+    return any(metric in row.cells and _finite(row.cells[metric].mean) for metric in BUDGET_COLUMNS)
+
+
 def sort_metric(rows: Sequence[Row]) -> str:
-    """The largest budget at which every learner row has a mean (``best_refined_end`` if there is none)."""
+    """The largest budget at which every learner row has a mean (``best_refined_end`` if there is none). A row with
+    no value at any budget (a run started from another run's networks, whose frames begin past them) does not
+    count: it sorts after the rows that have one."""
     learners = [r for r in rows if r.kind == "learner"] or [r for r in rows if r.kind != "reference"] or list(rows)
+    learners = [r for r in learners if _has_budget(r)] or learners
     for metric in reversed(BUDGET_COLUMNS):
         if learners and all(metric in r.cells and _finite(r.cells[metric].mean) for r in learners):
             return metric
@@ -260,6 +267,8 @@ def _sort_note(table: Table) -> str:
     if table.sort_metric in BUDGET_COLUMNS:
         budget = table.sort_metric.removeprefix("best_refined_").replace("M", " M")
         how = f"the best refined fraction at {budget} frames, the largest budget every learner reached"
+        if any(r.kind != "reference" and not _has_budget(r) for r in table.rows):
+            how += " (rows with no value at any budget, runs that started past them, after the others)"
     else:
         how = "the best refined fraction at the end of the runs (no budget is reached by every learner)"
     references = "; reference rows (not learners) last" if any(r.kind == "reference" for r in table.rows) else ""

@@ -26,6 +26,8 @@ CELLS = {
         "nsga2": ("learner", 10, {}),
         "random-search": ("learner", 10, {}),
         "mo-aim": ("learner", 8, {"best_refined_1.5M": 6}),
+        # started from another run's networks past every budget: sorted after the rest, not at the end's value
+        "ippo-curriculum": ("learner", 4, {f"best_refined_{b}": None for b in ("0.5M", "1.0M", "1.5M")}),
         "planner": ("reference", 5, {m: None for m in METRICS if m != "best_refined_end"}),
         "greedy-reactive": ("reference", 5, {m: None for m in METRICS if m != "best_refined_end"}),
     },
@@ -115,7 +117,8 @@ def test_markdown_tables_match_the_csv(built):
     tables = {s.split("\n", 1)[0].split(" (")[0]: [line for line in s.splitlines() if line.startswith("|")]
               for s in sections}
     assert set(summary) <= set(tables)
-    assert "Sorted by the best refined fraction at 1.5 M frames" in text  # c3
+    assert "Sorted by the best refined fraction at 1.5 M frames, the largest budget every learner reached (rows with " \
+           "no value at any budget, runs that started past them, after the others)" in text  # c3
     assert "Sorted by the best refined fraction at 0.5 M frames" in text  # c4: mrl has no 1.0 or 1.5 M
     for preset, rows in summary.items():
         header, _, *body = [[c.strip() for c in line.strip("|").split(" | ")] for line in tables[preset]]
