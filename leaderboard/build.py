@@ -199,8 +199,12 @@ def columns_of(summary: pd.DataFrame) -> list[Column]:
     return known + [Column(m, m, _significant) for m in extra]
 
 
+def _has(row: Row, metric: str) -> bool:
+    return metric in row.cells and _finite(row.cells[metric].mean)
+
+
 def _has_budget(row: Row) -> bool:
-    return any(metric in row.cells and _finite(row.cells[metric].mean) for metric in BUDGET_COLUMNS)
+    return any(_has(row, metric) for metric in BUDGET_COLUMNS)
 
 
 def sort_metric(rows: Sequence[Row]) -> str:
@@ -210,7 +214,7 @@ def sort_metric(rows: Sequence[Row]) -> str:
     learners = [r for r in rows if r.kind == "learner"] or [r for r in rows if r.kind != "reference"] or list(rows)
     learners = [r for r in learners if _has_budget(r)] or learners
     for metric in reversed(BUDGET_COLUMNS):
-        if learners and all(metric in r.cells and _finite(r.cells[metric].mean) for r in learners):
+        if learners and all(_has(r, metric) for r in learners):
             return metric
     return "best_refined_end"
 

@@ -30,7 +30,7 @@ from moiim.run.plot import save_figure  # noqa: E402
 def plot_seeds(groups: Mapping[str, Sequence[str | os.PathLike]], out: str | os.PathLike, title: str = "",
                references: pd.DataFrame | None = None) -> Path:
     """One curve per group (label -> run directories): :func:`plot_curves` of their ``metrics.csv`` files, read
-    as ``leaderboard.score`` reads a run (``curve_rows``), for run directories that are not in the stored results;
+    as ``leaderboard.score`` reads a run (``read_curve``), for run directories that are not in the stored results;
     ``references`` (``learner``, ``best_refined_end``, one row per layout) as horizontal lines."""
     from leaderboard.score import read_curve
 
