@@ -18,7 +18,9 @@ Both outputs show what is stored, nothing recomputed: per preset, one table with
 the best refined fraction at the largest frame budget that every learner of the preset reached (so that rows
 are compared at equal frames; ``best_refined_end`` when there is no such budget), reference rows last and
 marked; a column per stored metric, each cell the mean over seeds and its interval, and the number of seeds of
-the row (a cell with a different number of seeds says so).
+the row (a cell with a different number of seeds says so). Then the ladder (``ladder_table``): a row per rung
+of either task family, a column per learner meant for every rung (``LADDER_LEARNERS``), each cell the mean best
+refined fraction at the end of the runs; ``--readme`` writes it into a README's ``ladder`` block too.
 
 ``site/index.html`` is self-contained: inline CSS and JavaScript, no external URL, the figures copied into
 ``site/figures/`` and referenced relatively, so it opens from the disk (``file://``) with no server; its
@@ -53,7 +55,7 @@ import pandas as pd
 from leaderboard.claims import CLAIM_COLUMNS
 from leaderboard.figures import figure_caption
 from leaderboard.score import REFINED_COLUMNS, SUMMARY_COLUMNS
-from mining_env.config import WHOLE_MAP_SUFFIX
+from mining_env.config import RUNGS, WHOLE_MAP_SUFFIX
 from moiim.run.storage import write_bytes_atomic
 
 KINDS = ("learner", "submitted", "reference")
@@ -343,6 +345,8 @@ def render_markdown(tables: Sequence[Table], columns: Sequence[Column], figures:
             cells += [_cell_text(c, row.cells.get(c.metric), row.seeds) for c in columns]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
+    if runs is not None and "preset" in runs.columns and not ladder_cells(runs).empty:
+        lines += ["## The ladder", "", LADDER_NOTE, "", ladder_table(runs)]
     if claims is not None and len(claims):
         lines += ["## The paper's claims", "", _CLAIMS_NOTE, "", "| claim | preset | verdict | evidence |",
                   "|:--|:--|:--|:--|"]
@@ -559,6 +563,20 @@ def _html_runs(runs: pd.DataFrame) -> list[str]:
     return out
 
 
+def _html_ladder(cells: pd.DataFrame) -> list[str]:
+    seeds = max(cell[1] for column in cells for cell in cells[column] if cell is not None)
+    out = ['<section id="ladder"><h2>The ladder</h2>',
+           f'<p class="note">{html.escape(LADDER_NOTE.replace("`", ""))}</p>',
+           '<div class="scroll"><table class="ladder"><thead><tr><th>rung</th>'
+           + "".join(f"<th>{html.escape(learner)}</th>" for learner in cells.columns) + "</tr></thead><tbody>"]
+    for preset, row in cells.iterrows():
+        out.append(f'<tr{_attr("data-preset", preset)}><td>{html.escape(preset)}</td>' + "".join(
+            f'<td class="num"{_attr("data-value", "" if cell is None else cell[0])}>'
+            f"{html.escape(_ladder_text(cell, seeds))}</td>" for cell in row) + "</tr>")
+    out += ["</tbody></table></div>", "</section>"]
+    return out
+
+
 def render_html(tables: Sequence[Table], columns: Sequence[Column], figures: Sequence[Figure],
                 runs: pd.DataFrame | None, results: str, stamp: str | None = None,
                 claims: pd.DataFrame | None = None) -> str:
@@ -587,6 +605,8 @@ def render_html(tables: Sequence[Table], columns: Sequence[Column], figures: Seq
         if preset_runs is not None and len(preset_runs):
             out += _html_runs(preset_runs)
         out.append("</section>")
+    if runs is not None and "preset" in runs.columns and not ladder_cells(runs).empty:
+        out += _html_ladder(ladder_cells(runs))
     if claims is not None and len(claims):
         out += ['<section id="claims"><h2>The paper\'s claims</h2>',
                 f'<p class="note">{html.escape(_CLAIMS_NOTE.replace("`", "").replace("*", ""))}</p>',
@@ -703,16 +723,60 @@ def range_table(runs: pd.DataFrame, preset: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+LADDER_LEARNERS = ("moiim", "moiim-tuned", "ippo", "ippo-curriculum", "mappo", "random-search", "greedy-reactive")
+"""The ladder table's columns: the learners meant for every rung, the floor and the sensors without learning."""
+LADDER_BLOCK = "ladder"
+"""The README block (``<!-- leaderboard ladder: ... -->``) that ``--readme`` rewrites with :func:`ladder_table`."""
+LADDER_NOTE = ("Each rung's best refined fraction at the end of each run (%), mean over seeds: the learners at "
+               "1.5 M frames, `ippo-curriculum` at 3 M in all (its `c1` run's and its own); –: not stored.")
+
+
+def ladder_cells(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per ladder preset (``c1`` to ``c4``, then ``c1-wholemap`` to ``c4-wholemap``) and :data:`LADDER_LEARNERS`
+    column, ``(mean, n_seeds)`` of ``best_refined_end`` over the stored runs, or ``None``; learners with no stored
+    run on any rung and rungs with no stored run of any of them are left out."""
+    presets = [rung + family for family in ("", WHOLE_MAP_SUFFIX) for rung in RUNGS]
+    rows = runs[runs["preset"].isin(presets) & runs["learner"].isin(LADDER_LEARNERS)]
+    stats = rows.groupby(["preset", "learner"])["best_refined_end"].agg(["mean", "count"])
+    cells = pd.DataFrame({learner: [(stats.loc[(preset, learner), "mean"], int(stats.loc[(preset, learner), "count"]))
+                                    if (preset, learner) in stats.index else None for preset in presets]
+                          for learner in LADDER_LEARNERS if learner in set(rows["learner"])}, index=presets, dtype=object)
+    return cells.loc[[preset for preset in presets if preset in set(rows["preset"])]]
+
+
+def _ladder_text(cell: tuple[float, int] | None, seeds: int) -> str:
+    if cell is None:
+        return "–"
+    mean, n = cell
+    return f"{100 * mean:.1f}" + ("" if n == seeds else f" ({n} seed{'s' if n != 1 else ''})")
+
+
+def ladder_table(runs: pd.DataFrame) -> str:
+    """Markdown: a row per ladder rung of either family, a column per learner of :func:`ladder_cells`; a cell of
+    fewer seeds than the table's most says its count."""
+    cells = ladder_cells(runs)
+    if cells.empty:
+        raise ValueError(f"runs.csv has no run of {LADDER_LEARNERS} on a ladder preset")
+    seeds = max(cell[1] for column in cells for cell in cells[column] if cell is not None)
+    lines = ["| rung | " + " | ".join(f"`{learner}`" for learner in cells.columns) + " |",
+             "|---|" + "--:|" * len(cells.columns)]
+    lines += [f"| `{preset}` | " + " | ".join(_ladder_text(cell, seeds) for cell in row) + " |"
+              for preset, row in cells.iterrows()]
+    return "\n".join(lines) + "\n"
+
+
 def update_readme(path: str | os.PathLike, runs: pd.DataFrame) -> list[str]:
-    """Rewrite every :data:`README_BLOCK` of ``path`` with its preset's :func:`range_table`; returns the
-    presets. A file without such a block is an error that shows the block to add."""
+    """Rewrite every :data:`README_BLOCK` of ``path`` with its preset's :func:`range_table` (the block named
+    :data:`LADDER_BLOCK` with :func:`ladder_table`); returns the blocks' names. A file without such a block is an
+    error that shows the block to add."""
     path = Path(path)
     text = path.read_text()
     presets = [match["preset"] for match in README_BLOCK.finditer(text)]
     if not presets:
         raise ValueError(f"{path} has no block to write; add one per preset, e.g.\n<!-- leaderboard c3: written by "
                          "`python -m leaderboard build --readme README.md` -->\n<!-- /leaderboard c3 -->")
-    updated = README_BLOCK.sub(lambda m: m.group(1) + range_table(runs, m["preset"]) + m.group(4), text)
+    updated = README_BLOCK.sub(lambda m: m.group(1) + (ladder_table(runs) if m["preset"] == LADDER_BLOCK else
+                                                       range_table(runs, m["preset"])) + m.group(4), text)
     if updated != text:
         write_bytes_atomic(path, updated.encode())
     return presets

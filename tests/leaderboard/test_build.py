@@ -308,3 +308,28 @@ def test_readme_blocks_get_each_presets_range_table_and_nothing_else_changes(tmp
         update_readme(readme, runs)
     with pytest.raises(ValueError, match="no run of preset 'c2'"):
         range_table(runs, "c2")
+
+
+def test_the_ladder_table_has_a_row_per_rung_in_ladder_order_and_a_column_per_ladder_learner(tmp_path):
+    import pandas as pd
+
+    from leaderboard.build import ladder_table, update_readme
+
+    runs = pd.DataFrame({
+        "preset": ["c3-wholemap", "c3-wholemap", "c3", "c3", "c1", "c1", "c1", "c2", "demo"],
+        "learner": ["ippo", "ippo", "ippo", "moiim", "moiim", "moiim", "nsga2", "nsga2", "moiim"],
+        "best_refined_end": [0.25, 0.5, 0.0, 0.125, 0.5, 0.25, 1.0, 1.0, 1.0]})
+    # c1 before c3 before the whole-map family; nsga2 is no ladder column, so c2 (nsga2 alone) has no row, nor does
+    # demo (no ladder preset); a cell of one seed where the table has two says so; a learner not run on a rung: –
+    assert ladder_table(runs).splitlines() == [
+        "| rung | `moiim` | `ippo` |", "|---|--:|--:|",
+        "| `c1` | 37.5 | – |",
+        "| `c3` | 12.5 (1 seed) | 0.0 (1 seed) |",
+        "| `c3-wholemap` | – | 37.5 |"]
+    readme = tmp_path / "README.md"
+    readme.write_text("<!-- leaderboard ladder: written by `python -m leaderboard build --readme README.md` -->\n"
+                      "old\n<!-- /leaderboard ladder -->\n")
+    assert update_readme(readme, runs) == ["ladder"]
+    assert "| `c1` | 37.5 | – |" in readme.read_text() and "old" not in readme.read_text()
+    with pytest.raises(ValueError, match="no run of .* on a ladder preset"):
+        ladder_table(runs[runs["learner"] == "nsga2"])
