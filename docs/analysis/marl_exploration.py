@@ -60,7 +60,7 @@ def main() -> None:
                 rows.append({"seed": run.name.removeprefix("seed"), **row})
         if not rows:
             raise SystemExit(f"{learner_dir}: no seed*/metrics.csv under it")
-        table = pd.DataFrame(rows)
+        table = pd.DataFrame(rows).astype({"first_refining": "Int64", "first_team_refining": "Int64"})
         print(f"\n{learner_dir}\n{table.to_string(index=False, float_format=lambda v: f'{v:.4f}')}")
         print(f"{learner_dir}: {table.iterations_refining.sum()} of {table.iterations.sum()} iterations collected an "
               f"episode that refines an ore ({(table.iterations_refining > 0).sum()} of {len(table)} weights' "
