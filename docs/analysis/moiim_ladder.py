@@ -5,7 +5,7 @@
 A run is a preset's run when its ``config.json`` is that preset's config (``moiim.config.PRESETS``, whatever
 the seed and the run control), wherever it lies under ``--runs``: ``python -m moiim train --preset tuned-c3``
 and ``--preset shared-c3 --set immigrants=5 --set progress_bonus=0.01 --set ddpg.action_l2=1`` make the same
-run. Other runs (the ablation's variants) are skipped. Reads ``docs/ladder.csv`` (``python -m baselines.ladder``)
+run. Other runs (the ablation's variants, other learners') are skipped. Reads ``docs/ladder.csv`` (``python -m baselines.ladder``)
 for each rung's random search.
 
 Writes one row per preset and seed (the best refined fraction within 0.5 and 1.5 M frames, the frames run) to
@@ -20,6 +20,7 @@ planner, the reactive team with chosen headings and the best random search at 1.
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import pandas as pd
@@ -29,7 +30,7 @@ from leaderboard.score import best_refined_within
 from moiim.config import PRESETS
 from moiim.diagnostics import operator_summary
 from moiim.run.storage import write_csv_atomic
-from moiim.train import load_config
+from moiim.train import MOIIM, TrainConfig
 
 BUDGETS = (500_000, 1_500_000)
 
@@ -40,9 +41,13 @@ def preset_runs(roots: list[Path]) -> dict[Path, tuple[str, int]]:
     found = {}
     for root in roots:
         for config_path in sorted(root.glob("*/seed*/config.json")):
-            if not (config_path.parent / "metrics.csv").exists():
+            values = json.loads(config_path.read_text())
+            # a config.json written before it named its learner is a MOI-IM run's (TrainConfig refuses another's)
+            if not (config_path.parent / "metrics.csv").exists() or \
+                    values.pop("algorithm", MOIIM.ALGORITHM) != MOIIM.ALGORITHM:
                 continue
-            config = load_config(config_path.parent)
+            values.pop("env_version", None)
+            config = TrainConfig.from_dict(values)
             mine = config.learner_fields()
             name = next((name for name, fields in presets.items() if fields == mine), None)
             if name is not None:
