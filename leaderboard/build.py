@@ -564,7 +564,7 @@ def _html_runs(runs: pd.DataFrame) -> list[str]:
 
 
 def _html_ladder(cells: pd.DataFrame) -> list[str]:
-    seeds = max(cell[1] for column in cells for cell in cells[column] if cell is not None)
+    seeds = _most_seeds(cells)
     out = ['<section id="ladder"><h2>The ladder</h2>',
            f'<p class="note">{html.escape(LADDER_NOTE.replace("`", ""))}</p>',
            '<div class="scroll"><table class="ladder"><thead><tr><th>rung</th>'
@@ -744,6 +744,11 @@ def ladder_cells(runs: pd.DataFrame) -> pd.DataFrame:
     return cells.loc[[preset for preset in presets if preset in set(rows["preset"])]]
 
 
+def _most_seeds(cells: pd.DataFrame) -> int:
+    """The most seeds of any cell of :func:`ladder_cells`: a cell with fewer says its count."""
+    return max(cell[1] for column in cells for cell in cells[column] if cell is not None)
+
+
 def _ladder_text(cell: tuple[float, int] | None, seeds: int) -> str:
     if cell is None:
         return "–"
@@ -757,7 +762,7 @@ def ladder_table(runs: pd.DataFrame) -> str:
     cells = ladder_cells(runs)
     if cells.empty:
         raise ValueError(f"runs.csv has no run of {LADDER_LEARNERS} on a ladder preset")
-    seeds = max(cell[1] for column in cells for cell in cells[column] if cell is not None)
+    seeds = _most_seeds(cells)
     lines = ["| rung | " + " | ".join(f"`{learner}`" for learner in cells.columns) + " |",
              "|---|" + "--:|" * len(cells.columns)]
     lines += [f"| `{preset}` | " + " | ".join(_ladder_text(cell, seeds) for cell in row) + " |"
