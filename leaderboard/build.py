@@ -55,7 +55,7 @@ import pandas as pd
 from leaderboard.claims import CLAIM_COLUMNS
 from leaderboard.figures import figure_caption
 from leaderboard.score import REFINED_COLUMNS, SUMMARY_COLUMNS
-from mining_env.config import RUNGS, WHOLE_MAP_SUFFIX
+from mining_env.config import PRESETS, WHOLE_MAP_SUFFIX
 from moiim.run.storage import write_bytes_atomic
 
 KINDS = ("learner", "submitted", "reference")
@@ -345,8 +345,9 @@ def render_markdown(tables: Sequence[Table], columns: Sequence[Column], figures:
             cells += [_cell_text(c, row.cells.get(c.metric), row.seeds) for c in columns]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
-    if runs is not None and "preset" in runs.columns and not ladder_cells(runs).empty:
-        lines += ["## The ladder", "", LADDER_NOTE, "", ladder_table(runs)]
+    ladder = _stored_ladder(runs)
+    if ladder is not None:
+        lines += ["## The ladder", "", LADDER_NOTE, "", _ladder_markdown(ladder)]
     if claims is not None and len(claims):
         lines += ["## The paper's claims", "", _CLAIMS_NOTE, "", "| claim | preset | verdict | evidence |",
                   "|:--|:--|:--|:--|"]
@@ -605,8 +606,9 @@ def render_html(tables: Sequence[Table], columns: Sequence[Column], figures: Seq
         if preset_runs is not None and len(preset_runs):
             out += _html_runs(preset_runs)
         out.append("</section>")
-    if runs is not None and "preset" in runs.columns and not ladder_cells(runs).empty:
-        out += _html_ladder(ladder_cells(runs))
+    ladder = _stored_ladder(runs)
+    if ladder is not None:
+        out += _html_ladder(ladder)
     if claims is not None and len(claims):
         out += ['<section id="claims"><h2>The paper\'s claims</h2>',
                 f'<p class="note">{html.escape(_CLAIMS_NOTE.replace("`", "").replace("*", ""))}</p>',
@@ -732,10 +734,11 @@ LADDER_NOTE = ("Each rung's best refined fraction at the end of each run (%), me
 
 
 def ladder_cells(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per ladder preset (``c1`` to ``c4``, then ``c1-wholemap`` to ``c4-wholemap``) and :data:`LADDER_LEARNERS`
+    """Per ladder preset (``mining_env.config.PRESETS`` in its order: ``c1`` to ``c4``, then ``c1-wholemap`` to
+    ``c4-wholemap``) and :data:`LADDER_LEARNERS`
     column, ``(mean, n_seeds)`` of ``best_refined_end`` over the stored runs, or ``None``; learners with no stored
     run on any rung and rungs with no stored run of any of them are left out."""
-    presets = [rung + family for family in ("", WHOLE_MAP_SUFFIX) for rung in RUNGS]
+    presets = list(PRESETS)
     rows = runs[runs["preset"].isin(presets) & runs["learner"].isin(LADDER_LEARNERS)]
     stats = rows.groupby(["preset", "learner"])["best_refined_end"].agg(["mean", "count"])
     cells = pd.DataFrame({learner: [(stats.loc[(preset, learner), "mean"], int(stats.loc[(preset, learner), "count"]))
@@ -762,6 +765,18 @@ def ladder_table(runs: pd.DataFrame) -> str:
     cells = ladder_cells(runs)
     if cells.empty:
         raise ValueError(f"runs.csv has no run of {LADDER_LEARNERS} on a ladder preset")
+    return _ladder_markdown(cells)
+
+
+def _stored_ladder(runs: pd.DataFrame | None) -> pd.DataFrame | None:
+    """:func:`ladder_cells` of the stored runs, or ``None`` where they hold no ladder cell (or there are none)."""
+    if runs is None or "preset" not in runs.columns:
+        return None
+    cells = ladder_cells(runs)
+    return None if cells.empty else cells
+
+
+def _ladder_markdown(cells: pd.DataFrame) -> str:
     seeds = _most_seeds(cells)
     lines = ["| rung | " + " | ".join(f"`{learner}`" for learner in cells.columns) + " |",
              "|---|" + "--:|" * len(cells.columns)]
