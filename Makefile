@@ -44,11 +44,11 @@ C4 = moiim moiim-uniform moiim-uniform-pf moiim-chebyshev moiim-tuned
 paper: $(STAMP)
 	$(SWEEP) --presets c3 c3-wholemap --learners $(C3) --seeds 0 1 2 3 4 --frames 1.5e6
 	$(SWEEP) --presets c3 c3-wholemap --learners moaim --seeds 0 1 --frames 7e6 --root runs/long
-	$(SWEEP) --presets c4 --learners $(C4) --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c4 --learners $(C4) random-search --seeds 0 1 2 3 4 --frames 1.5e6
 	$(SWEEP) --presets c4-wholemap --learners $(C4) nsga2 spea2 moaim mrl ippo mappo random-search --seeds 0 1 2 3 4 --frames 1.5e6
 	$(SWEEP) --presets c1 c1-wholemap c2 c2-wholemap c4 --learners ippo mappo --seeds 0 1 2 3 4 --frames 1.5e6
 	$(SWEEP) --presets c1-wholemap c2-wholemap --learners moiim moiim-tuned random-search --seeds 0 1 2 3 4 --frames 1.5e6
-	$(SWEEP) --presets c1 c2 --learners moiim moiim-tuned --seeds 0 1 2 3 4 --frames 1.5e6
+	$(SWEEP) --presets c1 c2 --learners moiim moiim-tuned random-search --seeds 0 1 2 3 4 --frames 1.5e6
 	$(SWEEP) --presets c2 c2-wholemap c3 c3-wholemap c4 c4-wholemap --learners ippo-curriculum --seeds 0 1 2 3 4 --frames 3e6
 	$(SWEEP) --presets c3 c3-wholemap --learners ippo mappo --seeds 0 1 --frames 1e7 --root runs/long10
 	$(SWEEP) --presets c3 --learners moiim-tuned --seeds 0 1 2 3 4 --frames 3e6 --root runs/long3
