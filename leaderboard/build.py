@@ -735,9 +735,9 @@ LADDER_NOTE = ("Each rung's best refined fraction at the end of each run (%), me
 
 def ladder_cells(runs: pd.DataFrame) -> pd.DataFrame:
     """Per ladder preset (``mining_env.config.PRESETS`` in its order: ``c1`` to ``c4``, then ``c1-wholemap`` to
-    ``c4-wholemap``) and :data:`LADDER_LEARNERS`
-    column, ``(mean, n_seeds)`` of ``best_refined_end`` over the stored runs, or ``None``; learners with no stored
-    run on any rung and rungs with no stored run of any of them are left out."""
+    ``c4-wholemap``) and :data:`LADDER_LEARNERS` column, ``(mean, n_seeds)`` of ``best_refined_end`` over the stored
+    runs, or ``None``; learners with no stored run on any rung and rungs with no stored run of any of them are left
+    out."""
     presets = list(PRESETS)
     rows = runs[runs["preset"].isin(presets) & runs["learner"].isin(LADDER_LEARNERS)]
     stats = rows.groupby(["preset", "learner"])["best_refined_end"].agg(["mean", "count"])
