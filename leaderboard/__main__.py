@@ -30,9 +30,9 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _score(args: argparse.Namespace) -> int:
-    from leaderboard.score import score_runs, sweep_runs, write_results
+    from leaderboard.score import labelled, score_runs, sweep_runs, write_results
 
-    runs = [(run_dir, f"{learner}@{args.label}" if args.label else learner)
+    runs = [(run_dir, labelled(learner, args.label))
             for root in args.roots for run_dir, learner in sweep_runs(root)]
     if not runs:
         print(f"no finished runs under {', '.join(map(str, args.roots))} (expected ROOT/<preset>/<learner>/seed<k>)")
@@ -56,7 +56,7 @@ SUBMITTED_NAME = re.compile(r"[a-z0-9][a-z0-9._-]{0,63}")
 
 def _submit(args: argparse.Namespace) -> int:
     from baselines.learners import LEARNERS
-    from leaderboard.score import BUDGETS, REFERENCES, score_runs, write_results
+    from leaderboard.score import BUDGETS, REFERENCES, labelled, score_runs, write_results
     from leaderboard.validate import SubmissionError, validate_run
 
     def refuse(message: str) -> int:
@@ -71,7 +71,7 @@ def _submit(args: argparse.Namespace) -> int:
         return refuse(f"--learner {name!r} is the name of one of the package's own rows (its learners: "
                       f"{', '.join(LEARNERS)}; references: {', '.join(REFERENCES)}); a submission enters under a name "
                       "of its own")
-    label = f"{name}@{args.label}" if args.label else name
+    label = labelled(name, args.label)
     max_budget = None if args.label else max(BUDGETS.values())  # a longer run enters only under a label of its own
     seen: dict[tuple[str, int], Path] = {}
     validated = []

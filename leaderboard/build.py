@@ -54,7 +54,7 @@ import pandas as pd
 
 from leaderboard.claims import CLAIM_COLUMNS
 from leaderboard.figures import figure_caption
-from leaderboard.score import REFINED_COLUMNS, SUMMARY_COLUMNS
+from leaderboard.score import REFINED_COLUMNS, SUMMARY_COLUMNS, past_budget
 from mining_env.config import PRESETS, WHOLE_MAP_SUFFIX
 from moiim.run.storage import write_bytes_atomic
 
@@ -700,9 +700,10 @@ README_BLOCK = re.compile(r"(<!-- leaderboard (?P<preset>[\w-]+): written by `py
 
 
 def range_table(runs: pd.DataFrame, preset: str) -> str:
-    """Markdown: a row per learner of ``preset`` (learners by their mean refined fraction at 1.5 M frames, then
-    the reference rows), its number of seeds and, per :data:`RANGE_COLUMNS`, the mean (min–max) over seeds."""
-    rows = runs[runs["preset"] == preset]
+    """Markdown: a row per learner of ``preset`` at the main budget (learners by their mean refined fraction at
+    1.5 M frames, then the reference rows; the runs past it, ``LEARNER@LABEL``, are LEADERBOARD.md's), its number
+    of seeds and, per :data:`RANGE_COLUMNS`, the mean (min–max) over seeds."""
+    rows = runs[(runs["preset"] == preset) & ~past_budget(runs["learner"])]
     if rows.empty:
         raise ValueError(f"runs.csv has no run of preset {preset!r}; presets: {sorted(runs['preset'].unique())}")
 

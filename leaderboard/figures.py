@@ -212,6 +212,8 @@ def paper_figures(results_dir: str | os.PathLike) -> list[Path]:
     families), and the curves of any other preset stored (``<preset>_refined.png``); a figure whose data is not
     stored yet is skipped, and so is a fronts figure whose every learner's front is one point on every seed (the
     page says so instead). A figure of these names left from earlier results is removed."""
+    from leaderboard.score import past_budget
+
     results_dir = Path(results_dir)
     out = results_dir / "figures"
     runs = pd.read_csv(results_dir / "runs.csv")
@@ -221,7 +223,7 @@ def paper_figures(results_dir: str | os.PathLike) -> list[Path]:
     lineage = pd.read_csv(lineage_path) if lineage_path.exists() else pd.DataFrame(columns=["preset", "learner"])
     references = runs[runs["source"] == "reference"]
     written = []
-    longer = curves["learner"].str.contains("@")  # runs past the main budget (score --label): a figure of their own
+    longer = past_budget(curves["learner"])  # a figure of their own
     for preset in sorted(set(curves["preset"])):
         figure = f"{PAPER_PRESETS[preset]}_{preset}" if preset in PAPER_PRESETS else preset
         for part, name in ((~longer, f"{figure}_refined.png"), (longer, f"{preset}_longer_runs_refined.png")):
@@ -229,7 +231,7 @@ def paper_figures(results_dir: str | os.PathLike) -> list[Path]:
             if len(shown):
                 written.append(plot_curves(shown, references[references["preset"] == preset],
                                            f"{preset}: best team's refined fraction", out / name))
-        main_fronts = fronts[(fronts["preset"] == preset) & ~fronts["learner"].str.contains("@")]
+        main_fronts = fronts[(fronts["preset"] == preset) & ~past_budget(fronts["learner"])]
         if preset in PAPER_PRESETS and len(main_fronts):
             drawn = plot_fronts(main_fronts, f"{preset}: final fronts", out / f"{figure}_fronts.png")
             written += [drawn] if drawn is not None else []

@@ -55,6 +55,18 @@ SUMMARY_METRICS = (*REFINED_COLUMNS, "frames", "hypervolume", "expected_utility"
 SUMMARY_COLUMNS = ("preset", "learner", "kind", "n_seeds", "metric", "mean", "low", "high")
 REFERENCES = ("planner", "greedy-reactive")
 RESULTS_DIR = Path(__file__).parent / "results"
+LABEL_MARK = "@"
+"""Runs past the main budget are scored under ``LEARNER@LABEL`` (``score --label 7M``), rows of their own."""
+
+
+def labelled(learner: str, label: str | None) -> str:
+    """The row name of ``learner``'s runs scored under ``label`` (none: the main budget's row, ``learner``)."""
+    return f"{learner}{LABEL_MARK}{label}" if label else learner
+
+
+def past_budget(learners: pd.Series) -> pd.Series:
+    """Which of these row names are runs past the main budget (:func:`labelled` with a label)."""
+    return learners.str.contains(LABEL_MARK, regex=False)
 
 
 def env_version(preset: str) -> str:

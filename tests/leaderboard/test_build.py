@@ -277,16 +277,17 @@ def test_readme_blocks_get_each_presets_range_table_and_nothing_else_changes(tmp
     from leaderboard.build import range_table, update_readme
 
     runs = pd.DataFrame({
-        "preset": ["c3"] * 5 + ["c4"],
-        "learner": ["a", "a", "b", "planner", "planner", "a"],
-        "source": ["sweep", "sweep", "sweep", "reference", "reference", "sweep"],
-        "best_refined_0.5M": [0.0, 0.125, 0.25, np.nan, np.nan, 0.5],
-        "best_refined_1.5M": [0.125, 0.25, 0.25, np.nan, np.nan, 0.5],
-        "best_refined_end": [0.125, 0.25, 0.25, 1.0, 0.9375, 0.5],
-        "hypervolume": [0.02, 0.04, 0.1, 1.2, 1.1, 0.3],
-        "cardinality": [1, 3, 2, 1, 1, 1]})
+        "preset": ["c3"] * 6 + ["c4"],
+        "learner": ["a", "a", "b", "planner", "planner", "b@7M", "a"],
+        "source": ["sweep", "sweep", "sweep", "reference", "reference", "sweep", "sweep"],
+        "best_refined_0.5M": [0.0, 0.125, 0.25, np.nan, np.nan, 0.5, 0.5],
+        "best_refined_1.5M": [0.125, 0.25, 0.25, np.nan, np.nan, 0.5, 0.5],
+        "best_refined_end": [0.125, 0.25, 0.25, 1.0, 0.9375, 0.75, 0.5],
+        "hypervolume": [0.02, 0.04, 0.1, 1.2, 1.1, 0.5, 0.3],
+        "cardinality": [1, 3, 2, 1, 1, 1, 1]})
     table = range_table(runs, "c3").splitlines()
-    # b (25 % at 1.5 M) before a (18.75 %); the reference row last whatever its score; a budget with no value: –
+    # b (25 % at 1.5 M) before a (18.75 %); the reference row last whatever its score; a budget with no value: –;
+    # the longer run b@7M is LEADERBOARD.md's, not the README's
     assert table[2:] == [
         "| b | 1 | 25.0 (25.0–25.0) | 25.0 (25.0–25.0) | 25.0 (25.0–25.0) | 0.100 (0.100–0.100) "
         "| 2.0 (2.0–2.0) |",
