@@ -206,6 +206,12 @@ def plot_lineage(lineage: pd.DataFrame, path: Path) -> Path:
     return save_figure(fig, path)
 
 
+def layouts_played(references: pd.DataFrame, curves: pd.DataFrame) -> pd.DataFrame:
+    """The reference rows of the layouts (seeds) that ``curves`` played: a figure of runs on two seeds draws the
+    reactive team's mean over those two layouts, not over all five."""
+    return references[references["seed"].isin(curves["seed"].unique())]
+
+
 def paper_figures(results_dir: str | os.PathLike) -> list[Path]:
     """Figures 3 to 6 from the stored results (``runs.csv``, ``curves.csv``, ``fronts.csv``, ``lineage.csv`` of
     ``results_dir``) into ``results_dir/figures``, for each preset of :data:`PAPER_PRESETS` stored (both task
@@ -229,7 +235,7 @@ def paper_figures(results_dir: str | os.PathLike) -> list[Path]:
         for part, name in ((~longer, f"{figure}_refined.png"), (longer, f"{preset}_longer_runs_refined.png")):
             shown = curves[part & (curves["preset"] == preset)]
             if len(shown):
-                written.append(plot_curves(shown, references[references["preset"] == preset],
+                written.append(plot_curves(shown, layouts_played(references[references["preset"] == preset], shown),
                                            f"{preset}: best team's refined fraction", out / name))
         main_fronts = fronts[(fronts["preset"] == preset) & ~past_budget(fronts["learner"])]
         if preset in PAPER_PRESETS and len(main_fronts):

@@ -4,8 +4,8 @@ import matplotlib.image
 import numpy as np
 import pandas as pd
 
-from leaderboard.figures import (PAPER_FIGURES, median_front, one_point_learners, paper_figures, plot_lineage,
-                                 plot_seeds)
+from leaderboard.figures import (PAPER_FIGURES, layouts_played, median_front, one_point_learners, paper_figures,
+                                 plot_lineage, plot_seeds)
 from leaderboard.metrics import running_best
 from leaderboard.score import lineage_rows
 
@@ -86,6 +86,13 @@ def test_paper_figures_from_stored_results(tmp_path):
     fronts.groupby(["preset", "learner", "seed"]).head(1).to_csv(tmp_path / "fronts.csv", index=False)
     assert not [p for p in paper_figures(tmp_path) if p.name.endswith("_fronts.png")]
     assert one_point_learners(fronts[fronts["preset"] == "c3"]) == ["nsga2"]  # one point a seed; moiim: two on 0
+
+
+def test_a_figure_draws_the_references_of_the_layouts_its_runs_played():
+    references = pd.DataFrame({"learner": "greedy-reactive", "seed": range(5),
+                               "best_refined_end": [0.625, 0.4375, 0.5625, 0.1875, 0.5]})
+    longer_runs = pd.DataFrame({"learner": "ippo@10M", "seed": [0, 0, 1, 1], "frames": [0, 10, 0, 10]})
+    assert layouts_played(references, longer_runs)["best_refined_end"].mean() == 0.53125  # not 0.4625, all five
 
 
 def test_median_front_is_what_half_of_the_seeds_attain():
