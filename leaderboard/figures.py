@@ -93,7 +93,7 @@ def plot_curves(curves: pd.DataFrame, references: pd.DataFrame, title: str, path
                    label=f"{learner}, mean of {len(group)} layouts")
     ax.set_xlabel("frames (environment steps)")
     ax.set_ylabel("ores refined by the best team (%)")
-    ax.set_ylim(0, 102)
+    ax.set_ylim(-2, 102)  # below 0, so that a learner which refines nothing draws a line above the axis
     ax.set_title(title, fontsize="medium")
     ax.grid(alpha=0.3)
     ax.legend(fontsize="x-small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
