@@ -2,7 +2,7 @@
 
     python benchmarks/marl.py [--preset c3] [--iterations 4] [--n-envs 128]
 
-Three rates, measured in one run on one torch thread, each after a warm-up iteration:
+Three rates and a bound, measured in one run on one torch thread, each after a warm-up iteration:
 
 * IPPO on ``mining_env.torchrl_env.MiningTorchRLEnv`` (``baselines.marl.IPPOLearner`` with one weight vector,
   ``n_envs`` episodes per iteration): frames per second with collection and BenchMARL's PPO updates, as a run
@@ -14,9 +14,14 @@ Three rates, measured in one run on one torch thread, each after a warm-up itera
   agents play their class's random actor (``moiim.policy.GroupedPolicyStack``: each actor once, all its rows in one
   product), no learning.
 
-It prints each rate and two ratios: IPPO batched over IPPO through PettingZoo (what the batched engine buys a deep
-MARL learner; the aim is at least 10), and over the engine's rollouts (what PPO's updates leave of the engine's
-rate; the aim is at least 0.3).
+And a bound: PPO's arithmetic alone, the forward and backward passes of IPPO's updates in plain torch (each class's
+actor and critic of the same sizes, over the same agent-steps, epochs and minibatches, a Gaussian's clipped ratio
+and the value's squared error, Adam), without collection, advantages or TorchRL: no IPPO with these settings
+learns faster on this machine, so its rate over the engine's bounds what any PPO here leaves of the engine's.
+
+It prints each rate and three ratios: IPPO batched over IPPO through PettingZoo (what the batched engine buys a deep
+MARL learner; the aim is at least 10), over the engine's rollouts (what PPO's updates leave of the engine's rate;
+the aim is at least 0.3), and the bound's over the engine's.
 """
 
 from __future__ import annotations
@@ -29,13 +34,15 @@ import numpy as np
 import torch
 from benchmarl.environments.pettingzoo.common import PettingZooClass
 from pettingzoo.utils import BaseParallelWrapper
+from torch import nn
 from torchrl.envs import PettingZooWrapper
+from torchrl.modules import MLP
 
 from baselines.marl import MARLConfig, IPPOLearner
 from mining_env import parallel_env
-from mining_env.config import CLASS_NAMES, fitness_bounds, layout_for_seed, make_config
+from mining_env.config import ACT_DIM, CLASS_NAMES, OBS_DIM, fitness_bounds, layout_for_seed, make_config
 from mining_env.engine import BatchedMiningEngine, rollout
-from moiim.policy import GroupedPolicyStack, random_vectors
+from moiim.policy import HIDDEN_SIZES, GroupedPolicyStack, random_vectors
 
 
 class ScalarReward(BaseParallelWrapper):
@@ -118,6 +125,46 @@ def engine_rate(preset: str, n_envs: int, rollouts: int) -> float:
     return rollouts * n_envs * config.max_steps / (time.perf_counter() - started)
 
 
+def ppo_arithmetic_rate(config: MARLConfig, iterations: int) -> float:
+    """The bound of the module docstring: frames per second of PPO's update passes alone, IPPO's networks and
+    settings, on random observations (the arithmetic does not depend on their values)."""
+    env = config.env_config()
+    layout = layout_for_seed(env)
+    frames = config.n_envs * env.max_steps
+    generator = torch.Generator().manual_seed(0)
+    groups = []
+    for c in sorted(set(layout.agent_classes)):
+        rows = frames * list(layout.agent_classes).count(c)
+        actor = MLP(in_features=OBS_DIM, out_features=2 * ACT_DIM, num_cells=list(HIDDEN_SIZES),
+                    activation_class=nn.ReLU)
+        critic = MLP(in_features=OBS_DIM, out_features=1, num_cells=list(config.critic_hidden),
+                     activation_class=nn.ReLU)
+        data = [torch.randn(rows, n, generator=generator) for n in (OBS_DIM, ACT_DIM, 1, 1, 1)]
+        groups.append((actor, critic, torch.optim.Adam([*actor.parameters(), *critic.parameters()]), data))
+
+    def update() -> None:
+        for actor, critic, optimizer, (obs, action, old_log_prob, advantage, value_target) in groups:
+            for _ in range(config.ppo_epochs):
+                for rows in torch.randperm(len(obs), generator=generator).chunk(config.minibatches):
+                    mean, log_std = actor(obs[rows]).chunk(2, dim=-1)
+                    log_prob = torch.distributions.Normal(mean, log_std.exp()).log_prob(action[rows]).sum(-1,
+                                                                                                     keepdim=True)
+                    ratio = (log_prob - old_log_prob[rows]).exp()
+                    clipped = ratio.clamp(1 - config.clip_epsilon, 1 + config.clip_epsilon)
+                    loss = -torch.minimum(ratio * advantage[rows], clipped * advantage[rows]).mean() \
+                        + (critic(obs[rows]) - value_target[rows]).square().mean()
+                    optimizer.zero_grad()
+                    loss.backward()
+                    nn.utils.clip_grad_norm_([*actor.parameters(), *critic.parameters()], config.max_grad_norm)
+                    optimizer.step()
+
+    update()  # warm-up
+    started = time.perf_counter()
+    for _ in range(iterations):
+        update()
+    return iterations * frames / (time.perf_counter() - started)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", default="c3")
@@ -130,13 +177,16 @@ def main() -> None:
     batched = ippo_rate(IPPOLearner(config), args.iterations)
     through_pettingzoo = pettingzoo_rate(config, args.pz_envs, max(1, args.iterations // 2))
     engine = engine_rate(args.preset, args.n_envs, 10)
+    arithmetic = ppo_arithmetic_rate(config, args.iterations)
     print(f"{args.preset}, one torch thread, IPPO with {args.n_envs} episodes an iteration, "
           f"{config.ppo_epochs} epochs of {config.minibatches} minibatches")
     print(f"IPPO on the batched engine (MiningTorchRLEnv):         {batched:>9,.0f} frames/s")
     print(f"IPPO through PettingZooWrapper ({args.pz_envs} reference envs):     {through_pettingzoo:>9,.0f} frames/s")
     print(f"the engine's rollouts, three class policies, B = {args.n_envs}: {engine:>9,.0f} frames/s")
+    print(f"PPO's update arithmetic alone (plain torch, same networks): {arithmetic:>9,.0f} frames/s")
     print(f"batched / PettingZoo path = {batched / through_pettingzoo:.1f}x (target >= 10); "
-          f"batched / engine rollouts = {batched / engine:.2f} (target >= 0.3)")
+          f"batched / engine rollouts = {batched / engine:.2f} (target >= 0.3); "
+          f"update arithmetic alone / engine rollouts = {arithmetic / engine:.2f} (a bound on the last)")
 
 
 if __name__ == "__main__":
