@@ -139,11 +139,12 @@ def ppo_arithmetic_rate(config: MARLConfig, iterations: int) -> float:
                     activation_class=nn.ReLU)
         critic = MLP(in_features=OBS_DIM, out_features=1, num_cells=list(config.critic_hidden),
                      activation_class=nn.ReLU)
+        parameters = [*actor.parameters(), *critic.parameters()]
         data = [torch.randn(rows, n, generator=generator) for n in (OBS_DIM, ACT_DIM, 1, 1, 1)]
-        groups.append((actor, critic, torch.optim.Adam([*actor.parameters(), *critic.parameters()]), data))
+        groups.append((actor, critic, parameters, torch.optim.Adam(parameters), data))
 
     def update() -> None:
-        for actor, critic, optimizer, (obs, action, old_log_prob, advantage, value_target) in groups:
+        for actor, critic, parameters, optimizer, (obs, action, old_log_prob, advantage, value_target) in groups:
             for _ in range(config.ppo_epochs):
                 for rows in torch.randperm(len(obs), generator=generator).chunk(config.minibatches):
                     mean, log_std = actor(obs[rows]).chunk(2, dim=-1)
@@ -155,7 +156,7 @@ def ppo_arithmetic_rate(config: MARLConfig, iterations: int) -> float:
                         + (critic(obs[rows]) - value_target[rows]).square().mean()
                     optimizer.zero_grad()
                     loss.backward()
-                    nn.utils.clip_grad_norm_([*actor.parameters(), *critic.parameters()], config.max_grad_norm)
+                    nn.utils.clip_grad_norm_(parameters, config.max_grad_norm)
                     optimizer.step()
 
     update()  # warm-up
