@@ -8,7 +8,8 @@ its stochastic policies, and ``refined_w<i>``, the refined fraction of its deter
 episode). Both objectives count refined ores, so a positive mean return means that at least one collected episode
 refined an ore: an iteration without one gives PPO nothing to follow. Every agent's reward is the team's (with the
 default ``utility_coef=0``), so per-class returns are the team's: a failure here is one of exploration or of
-frames, not of credit between classes.
+frames, not of credit between classes. A run with ``utility_coef > 0`` is refused: its returns hold the class
+utility too (``docs/analysis/marl_stages.py`` reads such a run's stages instead).
 
 Prints one row per run and weight: iterations, iterations whose episodes refined an ore, the first such
 iteration, the mean return of the first and the last tenth of the iterations (does the stochastic team improve),
@@ -19,6 +20,7 @@ the counts summed over seeds and weights.
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +58,9 @@ def main() -> None:
         for run in sorted(learner_dir.glob("seed*")):
             if not (run / "metrics.csv").exists():
                 continue
+            if json.loads((run / "config.json").read_text()).get("utility_coef", 0) > 0:
+                raise SystemExit(f"{run}: utility_coef > 0, so a positive return need not mean a refined ore; "
+                                 f"python docs/analysis/marl_stages.py {run} shows how far its episodes get")
             for row in weight_rows(pd.read_csv(run / "metrics.csv")):
                 rows.append({"seed": run.name.removeprefix("seed"), **row})
         if not rows:

@@ -1,0 +1,72 @@
+"""How far along the chain of stages the episodes of a finished IPPO or MAPPO run get, and how spread its policies
+are: where exploration stops when no episode refines an ore.
+
+    python docs/analysis/marl_stages.py runs/probe/ippo-c2wm [runs/shape/ippo-c2wm-u0.01 ...]
+
+An ore is refined after three stages, each needing ``coupling`` working agents of one class inside its radius at
+once (rovers mark, excavators extract, refiners refine), and only refining moves the objectives, so a run whose
+episodes never refine has no reward to follow (with the default ``utility_coef=0``). For each run directory this
+loads its last checkpoint (``baselines.marl``: the networks, the generators), collects one iteration of
+``n_envs`` episodes per weight with the stochastic policies, as the next iteration of the run would, and prints
+per weight: the ores at each stage when the episodes end (summed over them), the share of episodes in which some
+ore got at least that far, and per class the policy's mean ``|loc|`` and mean ``scale`` (BenchMARL's
+``TanhNormal``: ``loc`` 0 and ``scale`` about 0.87 is its widest, near the uniform law on ``[-1, 1]``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import pandas as pd
+import torch
+
+from baselines.learners import config_class
+from baselines.marl import IPPOLearner, MAPPOLearner
+from mining_env.config import REFINED
+from moiim.run.directory import CHECKPOINT, read_config
+from moiim.run.storage import load_checkpoint
+
+STAGES = ("unmarked", "marked", "extracted", "refined")
+LEARNERS = {learner.ALGORITHM: learner for learner in (IPPOLearner, MAPPOLearner)}
+
+
+def weight_rows(run: Path) -> list[dict]:
+    """One row per weight of the run in ``run``: one iteration's episodes from its last checkpoint."""
+    algorithm, values = read_config(run)
+    if algorithm not in LEARNERS:
+        raise SystemExit(f"{run}: a run of {algorithm}; expected one of {', '.join(LEARNERS)}")
+    # the checkpoint holds every network: a curriculum run's start (init_from) need not be on disk
+    learner = LEARNERS[algorithm](config_class(algorithm).from_dict(values).replace(init_from=""))
+    learner.load_state_dict(load_checkpoint(run / CHECKPOINT)["learner"])
+    s, k = learner.layout.n_agents, learner.layout.n_ores
+    rows = []
+    for i, experiment in enumerate(learner.experiments):
+        batch = next(iter(experiment.collector))
+        done = batch.get(("next", "done")).squeeze(-1)
+        state = batch.get(("next", "state"))[done]  # (episodes, 2 S + 3 K + 1): the stages over REFINED
+        stages = torch.round(state[:, 2 * s + 2 * k: 2 * s + 3 * k] * REFINED).long()
+        row = {"weight": i, "episodes": len(stages)}
+        row.update({f"ores_{name}": int((stages == stage).sum()) for stage, name in enumerate(STAGES)})
+        row.update({f"episodes_{name}": float((stages >= stage).any(dim=1).float().mean())
+                    for stage, name in enumerate(STAGES) if stage})
+        for group in experiment.group_map:
+            row[f"{group}_loc"] = float(batch.get((group, "loc")).abs().mean())
+            row[f"{group}_scale"] = float(batch.get((group, "scale")).mean())
+        rows.append(row)
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("runs", type=Path, nargs="+", help="a run directory of ippo or mappo")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    pd.set_option("display.width", 250)
+    for run in args.runs:
+        table = pd.DataFrame(weight_rows(run))
+        print(f"\n{run}\n{table.to_string(index=False, float_format=lambda v: f'{v:.3f}')}")
+
+
+if __name__ == "__main__":
+    main()
