@@ -120,3 +120,12 @@ def test_the_marl_scripts_read_how_far_a_runs_episodes_get(tmp_path):
     refused = subprocess.run([sys.executable, str(ANALYSIS / "marl_exploration.py"), str(tmp_path / "u0.01")],
                              cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
     assert refused.returncode != 0 and "utility_coef > 0" in refused.stderr
+
+
+def test_action_noise_odds_fall_along_the_chain_of_stages(tmp_path):
+    out = script("action_noise_odds", "--preset", "c1", "--episodes", "512", "--laws", "uniform", "normal:2", cwd=tmp_path)
+    rows = [line.split() for line in out.splitlines()[1:]]
+    assert [row[1] for row in rows] == ["uniform", "normal:2"]
+    for row in rows:  # an ore is extracted only once marked, refined only once extracted
+        marked, extracted, refined = map(float, row[2:])
+        assert 1 >= marked >= extracted >= refined > 0  # on c1 (coupling 1) random actions refine now and then
