@@ -8,7 +8,8 @@ Every agent draws each step's ``(dx, dy, work)`` independently from one law (the
 ``uniform`` on ``[-1, 1]``; ``normal:s``, a Normal of mean 0 and spread ``s`` (a state-free Gaussian policy's);
 ``tanh-normal:s``, its ``tanh`` (BenchMARL's ``TanhNormal`` at ``loc`` 0; at ``s`` = 0.87 the widest it gets);
 ``sign``, ``+-1`` at random (the limit of a wide clipped Normal). For each layout seed and law, ``--episodes``
-episodes of the preset's layout print the share in which some ore got marked, extracted, refined.
+episodes of the preset's layout print the share in which some ore got marked, extracted, refined, and in which
+an iron ore, a calcite ore got refined (the objectives pay one type each).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import argparse
 
 import torch
 
-from mining_env.config import ACT_DIM, PRESETS, layout_for_seed, make_config
+from mining_env.config import ACT_DIM, ORE_TYPES, PRESETS, REFINED, layout_for_seed, make_config
 from mining_env.engine import BatchedMiningEngine, rollout
 
 BATCH = 512
@@ -51,18 +52,23 @@ def main() -> None:
     args = parser.parse_args()
     laws = {name: law(name) for name in args.laws}  # every name checked before the first episode
     torch.set_num_threads(1)
-    print("seed  law               P(marked >= 1)  P(extracted >= 1)  P(refined >= 1)")
+    print("seed  law               P(marked >= 1)  P(extracted >= 1)  P(refined >= 1)  P(iron refined)  "
+          "P(calcite refined)")
     for seed in args.seeds:
         config = make_config(args.preset, layout_seed=seed)
         engine = BatchedMiningEngine(config, layout_for_seed(config), batch_size=BATCH)
         for name, draw in laws.items():
             generator = torch.Generator().manual_seed(seed)
-            reached = torch.zeros(3)
+            reached = torch.zeros(5)
             for _ in range(max(1, args.episodes // BATCH)):
                 rollout(engine, lambda obs: draw((*obs.shape[:2], ACT_DIM), generator))
-                reached += torch.stack([(engine.stages >= stage).any(dim=1).float().sum() for stage in (1, 2, 3)])
+                refined = engine.stages == REFINED
+                got = [engine.stages >= stage for stage in (1, 2, 3)]
+                got += [refined & (engine.ore_types == ore_type) for ore_type in range(len(ORE_TYPES))]  # iron, calcite
+                reached += torch.stack([done.any(dim=1).float().sum() for done in got])
             odds = reached / (max(1, args.episodes // BATCH) * BATCH)
-            print(f"{seed:4d}  {name:16s}  {odds[0]:14.4f}  {odds[1]:17.4f}  {odds[2]:15.4f}")
+            print(f"{seed:4d}  {name:16s}  {odds[0]:14.4f}  {odds[1]:17.4f}  {odds[2]:15.4f}  {odds[3]:15.4f}  "
+                  f"{odds[4]:18.4f}")
 
 
 if __name__ == "__main__":

@@ -127,5 +127,6 @@ def test_action_noise_odds_fall_along_the_chain_of_stages(tmp_path):
     rows = [line.split() for line in out.splitlines()[1:]]
     assert [row[1] for row in rows] == ["uniform", "normal:2"]
     for row in rows:  # an ore is extracted only once marked, refined only once extracted
-        marked, extracted, refined = map(float, row[2:])
+        marked, extracted, refined, iron, calcite = map(float, row[2:])
         assert 1 >= marked >= extracted >= refined > 0  # on c1 (coupling 1) random actions refine now and then
+        assert max(iron, calcite) <= refined <= iron + calcite
