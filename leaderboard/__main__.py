@@ -3,6 +3,7 @@
     python -m leaderboard sweep --presets c3 --seeds 0 1 2 3 4 --frames 1.5e6 --workers 2   # runs/sweep/...
     python -m leaderboard sweep ... --ray auto                  # the same grid as Ray tasks on a cluster
     python -m leaderboard score runs/sweep                      # leaderboard/results/*.csv
+    python -m leaderboard score runs/wm10 --label 10M --learners ippo-curriculum   # those runs only, as LEARNER@10M
     python -m leaderboard figures                               # leaderboard/results/figures/*.png
     python -m leaderboard build                                 # LEADERBOARD.md and site/index.html
     python -m leaderboard submit RUN_DIR... --learner NAME      # validate and replay outside runs, add them
@@ -33,9 +34,12 @@ def _score(args: argparse.Namespace) -> int:
     from leaderboard.score import labelled, score_runs, sweep_runs, write_results
 
     runs = [(run_dir, labelled(learner, args.label))
-            for root in args.roots for run_dir, learner in sweep_runs(root)]
+            for root in args.roots for run_dir, learner in sweep_runs(root)
+            if args.learners is None or learner in args.learners]
     if not runs:
-        print(f"no finished runs under {', '.join(map(str, args.roots))} (expected ROOT/<preset>/<learner>/seed<k>)")
+        of = f" of {', '.join(args.learners)}" if args.learners else ""
+        print(f"no finished runs{of} under {', '.join(map(str, args.roots))} (expected "
+              f"ROOT/<preset>/<learner>/seed<k>)")
         return 1
     stored = write_results(score_runs(runs), args.results)
     print(f"{args.results}: scored {len(runs)} runs; {len(stored.runs)} rows stored")
@@ -120,6 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     score.add_argument("roots", nargs="*", type=Path, default=[Path("runs/sweep")], help="sweep roots")
     score.add_argument("--label", help="appended to these runs' learner names as LEARNER@LABEL, e.g. 7M for runs "
                        "that go on past the budget of the main table")
+    score.add_argument("--learners", nargs="+", choices=LEARNERS, metavar="LEARNER",
+                       help="score only these learners' runs (default: every run under the roots), e.g. a "
+                            "curriculum's runs past the budget and not the lower-rung runs it started from")
     score.add_argument("--results", **results)
     score.set_defaults(handler=_score)
 

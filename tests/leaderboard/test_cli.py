@@ -63,7 +63,9 @@ def test_score_figures_and_build_from_a_sweep_root(run_dir, tmp_path):
     root = tmp_path / "sweep"
     shutil.copytree(run_dir, root / "c1" / "random-search" / "seed0")
     results = tmp_path / "results"
-    assert main(["score", str(root), "--results", str(results)]) == 0
+    assert main(["score", str(root), "--results", str(results), "--learners", "ippo"]) == 1  # none of its runs
+    assert not (results / "runs.csv").exists()
+    assert main(["score", str(root), "--results", str(results), "--learners", "random-search"]) == 0
     assert pd.read_csv(results / "runs.csv")["learner"].tolist() == ["greedy-reactive", "planner", "random-search"]
     assert main(["figures", "--results", str(results)]) == 0
     assert sorted(p.name for p in (results / "figures").glob("*.png")) == ["c1_refined.png"]
