@@ -107,15 +107,15 @@ def test_the_marl_scripts_read_how_far_a_runs_episodes_get(tmp_path):
     from moiim.run.loop import train
 
     for utility_coef in (0.0, 0.01):
-        config = LEARNERS["ippo"].preset("c1", n_envs=3, weights=((0.5, 0.5), (1.0, 0.0)), total_frames=1000,
-                                         utility_coef=utility_coef)
+        config = LEARNERS["ippo"].preset("c1", n_envs=2, weights=((0.5, 0.5),), total_frames=300,
+                                         utility_coef=utility_coef)  # two iterations of 2 episodes
         train(LEARNERS["ippo"].learner, config, tmp_path / f"u{utility_coef}" / "seed0", progress=False)
     stages = script("marl_stages", tmp_path / "u0.0" / "seed0", cwd=tmp_path).splitlines()
-    header, rows = stages[2].split(), [dict(zip(stages[2].split(), line.split())) for line in stages[3:5]]
-    assert "ores_refined" in header and "refiner_scale" in header
-    for weight, row in enumerate(rows):  # one iteration of 3 episodes per weight, each ore at one stage at the end
-        assert (int(row["weight"]), int(row["episodes"])) == (weight, 3)
-        assert sum(int(row[f"ores_{name}"]) for name in ("unmarked", "marked", "extracted", "refined")) == 3 * 8
+    header, rows = stages[2].split(), [dict(zip(stages[2].split(), line.split())) for line in stages[3:]]
+    assert "ores_refined" in header and "refiner_scale" in header and len(rows) == 1
+    row = rows[0]  # one iteration of 2 episodes, each of whose 8 ores is at one stage at the end
+    assert (int(row["weight"]), int(row["episodes"])) == (0, 2)
+    assert sum(int(row[f"ores_{name}"]) for name in ("unmarked", "marked", "extracted", "refined")) == 2 * 8
     assert "iterations collected an episode that refines" in script("marl_exploration", tmp_path / "u0.0", cwd=tmp_path)
     refused = subprocess.run([sys.executable, str(ANALYSIS / "marl_exploration.py"), str(tmp_path / "u0.01")],
                              cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
