@@ -37,6 +37,13 @@ def state_size(n_agents: int, n_ores: int) -> int:
     return 2 * n_agents + 3 * n_ores + 1
 
 
+def state_stages(state: torch.Tensor, n_agents: int, n_ores: int) -> torch.Tensor:
+    """``(..., K)`` int64: each ore's stage (0 unmarked to ``REFINED``), read back from ``"state"`` ``(..., 2 S + 3 K
+    + 1)`` (:meth:`MiningTorchRLEnv.state`)."""
+    start = 2 * n_agents + 2 * n_ores
+    return torch.round(state[..., start:start + n_ores] * REFINED).long()
+
+
 class MiningTorchRLEnv(EnvBase):
     """``num_envs`` episodes of ``layout`` under ``config``, as a TorchRL ``EnvBase`` (module docstring)."""
 

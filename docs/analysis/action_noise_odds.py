@@ -51,6 +51,9 @@ def main() -> None:
     parser.add_argument("--laws", nargs="+", default=["uniform", "tanh-normal:0.87", "normal:1", "normal:4", "sign"])
     args = parser.parse_args()
     laws = {name: law(name) for name in args.laws}  # every name checked before the first episode
+    if args.episodes < BATCH or args.episodes % BATCH:
+        raise SystemExit(f"--episodes {args.episodes} is invalid; expected a positive multiple of {BATCH}")
+    batches = args.episodes // BATCH
     torch.set_num_threads(1)
     print("seed  law               P(marked >= 1)  P(extracted >= 1)  P(refined >= 1)  P(iron refined)  "
           "P(calcite refined)")
@@ -60,13 +63,13 @@ def main() -> None:
         for name, draw in laws.items():
             generator = torch.Generator().manual_seed(seed)
             reached = torch.zeros(5)
-            for _ in range(max(1, args.episodes // BATCH)):
+            for _ in range(batches):
                 rollout(engine, lambda obs: draw((*obs.shape[:2], ACT_DIM), generator))
                 refined = engine.stages == REFINED
-                got = [engine.stages >= stage for stage in (1, 2, 3)]
+                got = [engine.stages >= stage for stage in range(1, REFINED)] + [refined]
                 got += [refined & (engine.ore_types == ore_type) for ore_type in range(len(ORE_TYPES))]  # iron, calcite
                 reached += torch.stack([done.any(dim=1).float().sum() for done in got])
-            odds = reached / (max(1, args.episodes // BATCH) * BATCH)
+            odds = reached / args.episodes
             print(f"{seed:4d}  {name:16s}  {odds[0]:14.4f}  {odds[1]:17.4f}  {odds[2]:15.4f}  {odds[3]:15.4f}  "
                   f"{odds[4]:18.4f}")
 

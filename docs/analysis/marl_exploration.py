@@ -20,11 +20,12 @@ the counts summed over seeds and weights.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from moiim.run.directory import read_config
 
 
 def weight_rows(metrics: pd.DataFrame) -> list[dict]:
@@ -58,7 +59,7 @@ def main() -> None:
         for run in sorted(learner_dir.glob("seed*")):
             if not (run / "metrics.csv").exists():
                 continue
-            if json.loads((run / "config.json").read_text()).get("utility_coef", 0) > 0:
+            if read_config(run)[1].get("utility_coef", 0) > 0:
                 raise SystemExit(f"{run}: utility_coef > 0, so a positive return need not mean a refined ore; "
                                  f"python docs/analysis/marl_stages.py {run} shows how far its episodes get")
             for row in weight_rows(pd.read_csv(run / "metrics.csv")):

@@ -23,11 +23,11 @@ import torch
 
 from baselines.learners import config_class
 from baselines.marl import IPPOLearner, MAPPOLearner
-from mining_env.config import REFINED
+from mining_env.config import STAGE_NAMES
+from mining_env.torchrl_env import state_stages
 from moiim.run.directory import CHECKPOINT, read_config
 from moiim.run.storage import load_checkpoint
 
-STAGES = ("unmarked", "marked", "extracted", "refined")
 LEARNERS = {learner.ALGORITHM: learner for learner in (IPPOLearner, MAPPOLearner)}
 
 
@@ -39,17 +39,15 @@ def weight_rows(run: Path) -> list[dict]:
     # the checkpoint holds every network: a curriculum run's start (init_from) need not be on disk
     learner = LEARNERS[algorithm](config_class(algorithm).from_dict(values).replace(init_from=""))
     learner.load_state_dict(load_checkpoint(run / CHECKPOINT)["learner"])
-    s, k = learner.layout.n_agents, learner.layout.n_ores
     rows = []
     for i, experiment in enumerate(learner.experiments):
         batch = next(iter(experiment.collector))
         done = batch.get(("next", "done")).squeeze(-1)
-        state = batch.get(("next", "state"))[done]  # (episodes, 2 S + 3 K + 1): the stages over REFINED
-        stages = torch.round(state[:, 2 * s + 2 * k: 2 * s + 3 * k] * REFINED).long()
+        stages = state_stages(batch.get(("next", "state"))[done], learner.layout.n_agents, learner.layout.n_ores)
         row = {"weight": i, "episodes": len(stages)}
-        row.update({f"ores_{name}": int((stages == stage).sum()) for stage, name in enumerate(STAGES)})
+        row.update({f"ores_{name}": int((stages == stage).sum()) for stage, name in enumerate(STAGE_NAMES)})
         row.update({f"episodes_{name}": float((stages >= stage).any(dim=1).float().mean())
-                    for stage, name in enumerate(STAGES) if stage})
+                    for stage, name in enumerate(STAGE_NAMES) if stage})
         for group in experiment.group_map:
             row[f"{group}_loc"] = float(batch.get((group, "loc")).abs().mean())
             row[f"{group}_scale"] = float(batch.get((group, "scale")).mean())

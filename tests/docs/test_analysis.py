@@ -111,7 +111,8 @@ def test_the_marl_scripts_read_how_far_a_runs_episodes_get(tmp_path):
                                          utility_coef=utility_coef)  # two iterations of 2 episodes
         train(LEARNERS["ippo"].learner, config, tmp_path / f"u{utility_coef}" / "seed0", progress=False)
     stages = script("marl_stages", tmp_path / "u0.0" / "seed0", cwd=tmp_path).splitlines()
-    header, rows = stages[2].split(), [dict(zip(stages[2].split(), line.split())) for line in stages[3:]]
+    header = stages[2].split()
+    rows = [dict(zip(header, line.split())) for line in stages[3:]]
     assert "ores_refined" in header and "refiner_scale" in header and len(rows) == 1
     row = rows[0]  # one iteration of 2 episodes, each of whose 8 ores is at one stage at the end
     assert (int(row["weight"]), int(row["episodes"])) == (0, 2)

@@ -12,7 +12,7 @@ from torchrl.envs.utils import check_env_specs  # noqa: E402
 
 from mining_env import parallel_env  # noqa: E402
 from mining_env.config import Layout, fitness_bounds, layout_for_seed, make_config  # noqa: E402
-from mining_env.torchrl_env import MiningTorchRLEnv, state_size  # noqa: E402
+from mining_env.torchrl_env import MiningTorchRLEnv, state_size, state_stages  # noqa: E402
 
 
 def test_the_specs_pass_torchrls_check_and_group_the_agents_by_class():
@@ -48,6 +48,7 @@ def test_a_team_on_its_ore_is_rewarded_w_dot_dphi_norm_on_the_step_it_refines():
     assert rewards == [[0.0, 0.0], [0.0, 0.0], [0.75, 0.75], [0.0, 0.0]]
     assert td["state"][0, -1].item() == pytest.approx(4 / 50)  # the step, over T
     assert td["state"][0, 6 + 2:6 + 3].tolist() == [1.0]  # the ore's stage (3) over 3
+    assert state_stages(td["state"], 3, 1).tolist() == [[3], [3]] == env.engine.stages.tolist()
 
 
 def test_seeded_actions_give_the_pettingzoo_envs_observations_and_rewards():
