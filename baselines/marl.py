@@ -228,8 +228,9 @@ class _MARLLearner:
         for experiment, saved in zip(self.experiments, state["learner"]["experiments"]):
             for group, loss in experiment.losses.items():
                 own, theirs = loss.state_dict(), saved["losses"][group]
-                networks = {key.split(".", 1)[0] for key in own}  # actor_network_params, critic_network_params, ...
-                for network in networks:  # a network whole, where every tensor of it fits
+                # the networks only: the loss's other tensors are this run's settings (entropy_coeff, clip_epsilon,
+                # the value estimator's gamma and lmbda), which the earlier run's would silently replace
+                for network in ("actor_network_params", "critic_network_params"):  # whole, where every tensor fits
                     keys = [key for key in own if key.split(".", 1)[0] == network]
                     if all(key in theirs and _shape(theirs[key]) == _shape(own[key]) for key in keys):
                         own.update({key: theirs[key] for key in keys})

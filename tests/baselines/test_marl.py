@@ -102,8 +102,14 @@ def test_the_ladder_as_a_curriculum_starts_from_the_lower_rungs_networks_and_fra
     write(c1 / DONE, {"frames_asked": GENERATION, "frames": GENERATION})
     config = spec.config(tmp_path).replace(**TINY)
     assert config.init_from == str(c1) and config.env_preset == "c3"
-    learner = LEARNERS["ippo-curriculum"].learner(config)
+    settings = dict(entropy_coef=0.0, clip_epsilon=0.3, gamma=0.9, gae_lambda=0.8)  # none of them the c1 run's
+    learner = LEARNERS["ippo-curriculum"].learner(config.replace(**settings))
     assert learner.frames == GENERATION  # the c1 run's frames count
+    for loss in (loss for experiment in learner.experiments for loss in experiment.losses.values()):
+        buffers = {key: float(value) for key, value in loss.state_dict().items()
+                   if torch.is_tensor(value) and value.ndim == 0}
+        assert buffers == pytest.approx({"entropy_coeff": 0.0, "clip_epsilon": 0.3, "critic_coeff": 1.0,
+                                         "_value_estimator.gamma": 0.9, "_value_estimator.lmbda": 0.8})
     earlier = LEARNERS["ippo"].learner(tiny("ippo", total_frames=GENERATION))
     earlier.load_state_dict(load_checkpoint(c1 / "checkpoint.pt")["learner"])
     for new, old in zip(learner.experiments, earlier.experiments):
