@@ -105,6 +105,11 @@ LEARNERS: dict[str, LearnerSpec] = {
     "ippo-curriculum": LearnerSpec(IPPOLearner, MARLConfig, _defaults(MARLConfig),
                                    "IPPO, the ladder as a curriculum: started from ippo's networks of the same seed on "
                                    "c1 of the same family, its frames counted (spec 4.5)", starts_from=("ippo", "c1")),
+    "ippo-curriculum-entropy0": LearnerSpec(
+        IPPOLearner, MARLConfig, lambda env_preset: MARLConfig(env_preset=env_preset, entropy_coef=0.0),
+        "ippo-curriculum without the entropy bonus on the upper rung: the networks it starts from already explore, "
+        "and the bonus flattens a weight's policies once its episodes stop refining (spec 4.5)",
+        starts_from=("ippo", "c1")),
     "mappo": LearnerSpec(MAPPOLearner, MARLConfig, _defaults(MARLConfig),
                          "MAPPO from BenchMARL (the marl extra): as ippo, each class's critic on the global state "
                          "(spec 4.5)"),

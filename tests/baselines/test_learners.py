@@ -28,3 +28,11 @@ def test_unknown_names_are_clear_errors():
         config_class("ppo")
     with pytest.raises(ValueError, match="preset='c5' is unknown"):
         LEARNERS["mrl"].preset("c5")
+
+
+def test_the_curricula_start_from_ippo_on_c1_and_differ_in_the_entropy_bonus_alone():
+    plain, entropy0 = LEARNERS["ippo-curriculum"], LEARNERS["ippo-curriculum-entropy0"]
+    assert plain.starts_from == entropy0.starts_from == ("ippo", "c1")
+    for env_preset in ENV_PRESETS:
+        assert entropy0.preset(env_preset) == plain.preset(env_preset).replace(entropy_coef=0.0)
+        assert plain.preset(env_preset) == LEARNERS["ippo"].preset(env_preset)
