@@ -108,7 +108,8 @@ LEARNERS: dict[str, LearnerSpec] = {
     "ippo-curriculum-entropy0": LearnerSpec(
         IPPOLearner, MARLConfig, lambda env_preset: MARLConfig(env_preset=env_preset, entropy_coef=0.0),
         "ippo-curriculum without the entropy bonus on the upper rung: the networks it starts from already explore, "
-        "and the bonus flattens a weight's policies once its episodes stop refining (spec 4.5)",
+        "and the bonus flattens a weight's policies once its episodes stop refining; without it nothing bounds a "
+        "policy's mean before tanh, and a run can end in NaN (docs/findings.md) (spec 4.5)",
         starts_from=("ippo", "c1")),
     "mappo": LearnerSpec(MAPPOLearner, MARLConfig, _defaults(MARLConfig),
                          "MAPPO from BenchMARL (the marl extra): as ippo, each class's critic on the global state "

@@ -78,7 +78,10 @@ class MARLConfig(RunConfig):
     entropy_coef: float = 0.001
     """Entropy bonus. BenchMARL's default, 0, lets the policies' spread collapse early: with one weight on
     ``c1-wholemap`` (1.5 M frames) IPPO refines 62.5 % of layouts 0 and 1 at 0, 87.5 and 75 % at 0.001, 37.5 % of
-    layout 0 at 0.01 (docs/findings.md). [A]"""
+    layout 0 at 0.01 (docs/findings.md). The bonus also pays against saturating ``tanh`` (a TanhNormal's entropy
+    falls as its mean before ``tanh`` grows): at 0, on ``c2-wholemap``, an excavator's action was stored with a
+    log-probability of -3e5 (a mean before ``tanh`` far past what float32's ``tanh`` tells from 1), PPO's ratio
+    overflowed and the update was NaN (``ippo-curriculum-entropy0``, docs/findings.md). [A]"""
     normalize_advantage: bool = False
     """Standardise each minibatch's advantages over all its agent-steps of the class (whose agents share one
     policy), as CleanRL's and SB3's PPO do (``ClipPPOLoss``'s option, which BenchMARL's IPPO and MAPPO leave off:
