@@ -73,8 +73,8 @@ def _moiim(family: str, sampling: str) -> Callable[[str], TrainConfig]:
     return lambda env_preset: MOIIM_PRESETS[f"{family}-{env_preset}"].replace(sampling=sampling)
 
 
-def _defaults(config: type) -> Callable[[str], RunConfig]:
-    return lambda env_preset: config(env_preset=env_preset)
+def _defaults(config: type, **changes: Any) -> Callable[[str], RunConfig]:
+    return lambda env_preset: config(env_preset=env_preset, **changes)
 
 
 _MOIIM_SAMPLING = "sampling its NS-ES parents {} (paper 3.2.2)"
@@ -106,7 +106,7 @@ LEARNERS: dict[str, LearnerSpec] = {
                                    "IPPO, the ladder as a curriculum: started from ippo's networks of the same seed on "
                                    "c1 of the same family, its frames counted (spec 4.5)", starts_from=("ippo", "c1")),
     "ippo-curriculum-entropy0": LearnerSpec(
-        IPPOLearner, MARLConfig, lambda env_preset: MARLConfig(env_preset=env_preset, entropy_coef=0.0),
+        IPPOLearner, MARLConfig, _defaults(MARLConfig, entropy_coef=0.0),
         "ippo-curriculum without the entropy bonus on the upper rung: the networks it starts from already explore, "
         "and the bonus flattens a weight's policies once its episodes stop refining; without it nothing bounds a "
         "policy's mean before tanh, and a run can end in NaN (docs/findings.md) (spec 4.5)",
