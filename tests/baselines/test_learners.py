@@ -30,9 +30,12 @@ def test_unknown_names_are_clear_errors():
         LEARNERS["mrl"].preset("c5")
 
 
-def test_the_curricula_start_from_ippo_on_c1_and_differ_in_the_entropy_bonus_alone():
-    plain, entropy0 = LEARNERS["ippo-curriculum"], LEARNERS["ippo-curriculum-entropy0"]
-    assert plain.starts_from == entropy0.starts_from == ("ippo", "c1")
+@pytest.mark.parametrize("name, entropy_coef", [("ippo-curriculum-entropy0", 0.0),
+                                                 ("ippo-curriculum-entropy1e-4", 1e-4)])
+def test_the_curricula_start_from_ippo_on_c1_and_differ_in_the_entropy_bonus_alone(name, entropy_coef):
+    plain, variant = LEARNERS["ippo-curriculum"], LEARNERS[name]
+    assert plain.starts_from == variant.starts_from == ("ippo", "c1")
     for env_preset in ENV_PRESETS:
-        assert entropy0.preset(env_preset) == plain.preset(env_preset).replace(entropy_coef=0.0)
+        assert variant.preset(env_preset) == plain.preset(env_preset).replace(entropy_coef=entropy_coef)
+        assert variant.preset(env_preset).entropy_coef == entropy_coef
         assert plain.preset(env_preset) == LEARNERS["ippo"].preset(env_preset)
