@@ -35,7 +35,7 @@ figures: $(STAMP)
 	$(PY) -m leaderboard build --readme README.md
 
 # Every run behind the stored results, then their scores, figures and page: about 10 CPU-hours per task family
-# for the evolutionary rows and 30 more for the deep MARL rows (README, "The leaderboard"), halved by the default
+# for the evolutionary rows and nearly 40 more for the deep MARL rows (README, "The leaderboard"), halved by the default
 # two workers. Add RAY=auto for a Ray cluster.
 WORKERS ?= 2
 SWEEP = $(PY) -m leaderboard sweep --workers $(WORKERS) $(if $(RAY),--ray $(RAY))
