@@ -37,5 +37,4 @@ def test_the_curricula_start_from_ippo_on_c1_and_differ_in_the_entropy_bonus_alo
     assert plain.starts_from == variant.starts_from == ("ippo", "c1")
     for env_preset in ENV_PRESETS:
         assert variant.preset(env_preset) == plain.preset(env_preset).replace(entropy_coef=entropy_coef)
-        assert variant.preset(env_preset).entropy_coef == entropy_coef
         assert plain.preset(env_preset) == LEARNERS["ippo"].preset(env_preset)
