@@ -34,6 +34,7 @@ import copy
 import logging
 import random
 import tempfile
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -156,6 +157,14 @@ def actor_vectors(experiment) -> dict[str, torch.Tensor]:
     return vectors
 
 
+def nonfinite_networks(experiment) -> list[str]:
+    """The networks of ``experiment`` (``"excavator actor"``, ``"rover critic"``, ...) holding a non-finite
+    parameter."""
+    return [f"{group} {network}" for group, loss in experiment.losses.items() for network in ("actor", "critic")
+            if not all(torch.isfinite(p).all() for p in
+                       getattr(loss, f"{network}_network_params").values(include_nested=True, leaves_only=True))]
+
+
 def _shape(value) -> object:
     """A state entry's shape (a loss's state holds tensors and a few sizes)."""
     return tuple(value.shape) if torch.is_tensor(value) else value
@@ -198,12 +207,14 @@ class _MARLLearner:
                                   lmbda=config.gae_lambda)
         actor = MlpConfig(num_cells=list(HIDDEN_SIZES), activation_class=nn.ReLU, layer_class=nn.Linear)
         critic = MlpConfig(num_cells=list(config.critic_hidden), activation_class=nn.ReLU, layer_class=nn.Linear)
-        self.experiments = [
-            Experiment(task=CooperativeMiningTask.of(self.env, self.layout, w, config.utility_coef),
-                       algorithm_config=algorithm,
-                       model_config=copy.deepcopy(actor), critic_model_config=copy.deepcopy(critic),
-                       seed=config.seed * 100 + i, config=copy.deepcopy(settings))
-            for i, w in enumerate(config.weights)]
+        with warnings.catch_warnings():  # BenchMARL 1.5 builds TorchRL's SyncDataCollector, which TorchRL 0.11 renamed
+            warnings.filterwarnings("ignore", "SyncDataCollector has been deprecated", DeprecationWarning)
+            self.experiments = [
+                Experiment(task=CooperativeMiningTask.of(self.env, self.layout, w, config.utility_coef),
+                           algorithm_config=algorithm,
+                           model_config=copy.deepcopy(actor), critic_model_config=copy.deepcopy(critic),
+                           seed=config.seed * 100 + i, config=copy.deepcopy(settings))
+                for i, w in enumerate(config.weights)]
         for experiment in self.experiments:
             for loss in experiment.losses.values():
                 loss.normalize_advantage = config.normalize_advantage
@@ -248,6 +259,13 @@ class _MARLLearner:
     def step(self) -> None:
         for i, experiment in enumerate(self.experiments):
             self.returns[i] = self._iteration(experiment, self._batches[i])
+            if broken := nonfinite_networks(experiment):
+                # raised here, before the engine refuses the NaN actions they would play, so that the error says why
+                raise FloatingPointError(
+                    f"{self.ALGORITHM}'s update of generation {self.generation + 1} left non-finite parameters in "
+                    f"{', '.join(broken)} (the experiment of weights {self.config.weights[i]}); the run directory "
+                    f"keeps its last checkpoint, from which a resumed run repeats this update. Change entropy_coef "
+                    f"(at 0 a saturated tanh's log-probability can overflow PPO's ratio), max_grad_norm or lr")
         teams = torch.stack([self.team_vectors(experiment) for experiment in self.experiments])  # (W, S, D)
         evaluation = self.evaluator.evaluate(np.tile(self.classes, (len(teams), 1)), teams.reshape(-1, n_parameters()))
         self.frames += len(self.experiments) * self.config.n_envs * self.env.max_steps + evaluation.frames

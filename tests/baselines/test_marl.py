@@ -16,7 +16,7 @@ import torch
 pytest.importorskip("benchmarl", reason="the marl extra (pip install -e '.[marl]')")
 
 from baselines.learners import LEARNERS  # noqa: E402
-from baselines.marl import actor_vectors  # noqa: E402
+from baselines.marl import actor_vectors, nonfinite_networks  # noqa: E402
 from leaderboard.validate import validate_run  # noqa: E402
 from moiim.policy import PolicyStack  # noqa: E402
 from moiim.run.directory import METRIC_COLUMNS, config_json  # noqa: E402
@@ -129,3 +129,12 @@ def test_normalize_advantage_changes_the_update_and_only_the_update():
     normalised.step()
     after, other = actor_vectors(plain.experiments[0]), actor_vectors(normalised.experiments[0])
     assert all(not torch.equal(before[g], after[g]) and not torch.equal(after[g], other[g]) for g in after)
+
+
+def test_an_update_that_leaves_nonfinite_parameters_stops_the_run_naming_the_networks_and_the_remedies():
+    # Adam steps each parameter by about lr: at 1e30 the next forward pass overflows float32 and the update is NaN
+    learner = LEARNERS["ippo"].learner(tiny("ippo", total_frames=GENERATION, lr=1e30))
+    assert nonfinite_networks(learner.experiments[0]) == []
+    with pytest.raises(FloatingPointError, match=r"generation 1 left non-finite parameters in rover actor.*"
+                                                 r"weights \(0\.5, 0\.5\).*entropy_coef"):
+        learner.step()
