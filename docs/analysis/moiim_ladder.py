@@ -20,7 +20,6 @@ planner, the reactive team with chosen headings and the best random search at 1.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import pandas as pd
@@ -29,6 +28,7 @@ from leaderboard.figures import plot_seeds
 from leaderboard.score import best_refined_within
 from moiim.config import PRESETS
 from moiim.diagnostics import operator_summary
+from moiim.run.directory import read_config
 from moiim.run.storage import write_csv_atomic
 from moiim.train import MOIIM, TrainConfig
 
@@ -41,17 +41,15 @@ def preset_runs(roots: list[Path]) -> dict[Path, tuple[str, int]]:
     found = {}
     for root in roots:
         for config_path in sorted(root.glob("*/seed*/config.json")):
-            values = json.loads(config_path.read_text())
-            # a config.json written before it named its learner is a MOI-IM run's (TrainConfig refuses another's)
-            if not (config_path.parent / "metrics.csv").exists() or \
-                    values.pop("algorithm", MOIIM.ALGORITHM) != MOIIM.ALGORITHM:
+            run = config_path.parent
+            algorithm, values = read_config(run)
+            if algorithm != MOIIM.ALGORITHM or not (run / "metrics.csv").exists():
                 continue
-            values.pop("env_version", None)
             config = TrainConfig.from_dict(values)
             mine = config.learner_fields()
             name = next((name for name, fields in presets.items() if fields == mine), None)
             if name is not None:
-                found[config_path.parent] = (name, config.seed)
+                found[run] = (name, config.seed)
     return found
 
 
