@@ -114,8 +114,8 @@ LEARNERS: dict[str, LearnerSpec] = {
     "ippo-curriculum-entropy1e-4": LearnerSpec(
         IPPOLearner, MARLConfig, _defaults(MARLConfig, entropy_coef=1e-4),
         "ippo-curriculum with a tenth of the entropy bonus on the upper rung: between the curriculum, whose bonus "
-        "flattens weights once they stop refining, and the no-bonus row, which can end in NaN (docs/findings.md) "
-        "(spec 4.5)",
+        "flattens weights once they stop refining, and the no-bonus row; it too can end in NaN, later "
+        "(docs/findings.md) (spec 4.5)",
         starts_from=("ippo", "c1")),
     "mappo": LearnerSpec(MAPPOLearner, MARLConfig, _defaults(MARLConfig),
                          "MAPPO from BenchMARL (the marl extra): as ippo, each class's critic on the global state "

@@ -265,7 +265,8 @@ class _MARLLearner:
                     f"{self.ALGORITHM}'s update of generation {self.generation + 1} left non-finite parameters in "
                     f"{', '.join(broken)} (the experiment of weights {self.config.weights[i]}); the run directory "
                     f"keeps its last checkpoint, from which a resumed run repeats this update. Change entropy_coef "
-                    f"(at 0 a saturated tanh's log-probability can overflow PPO's ratio), max_grad_norm or lr")
+                    f"(a policy whose mean saturates tanh can overflow PPO's ratio; the bonus holds the mean back), "
+                    f"max_grad_norm or lr")
         teams = torch.stack([self.team_vectors(experiment) for experiment in self.experiments])  # (W, S, D)
         evaluation = self.evaluator.evaluate(np.tile(self.classes, (len(teams), 1)), teams.reshape(-1, n_parameters()))
         self.frames += len(self.experiments) * self.config.n_envs * self.env.max_steps + evaluation.frames
