@@ -54,11 +54,11 @@ paper: $(STAMP)
 	$(SWEEP) --presets c2-wholemap c4-wholemap --learners ippo-curriculum-entropy1e-4 --seeds 0 1 2 3 4 --frames 3e6
 	$(SWEEP) --presets c3 c3-wholemap --learners ippo mappo --seeds 0 1 --frames 1e7 --root runs/long10
 	$(SWEEP) --presets c1-wholemap --learners ippo --seeds 0 1 2 3 4 --frames 1e7 --root runs/long10
-	$(SWEEP) --presets c1-wholemap --learners ippo --seeds 0 1 2 4 --frames 1.5e6 --root runs/wm10
+	$(SWEEP) --presets c1-wholemap --learners ippo --seeds 0 1 2 3 4 --frames 1.5e6 --root runs/wm10
 	$(SWEEP) --presets c2-wholemap --learners ippo-curriculum --seeds 0 1 2 --frames 1e7 --root runs/wm10
 	$(SWEEP) --presets c3-wholemap --learners ippo-curriculum ippo-curriculum-entropy0 ippo-curriculum-entropy1e-4 --seeds 0 1 --frames 1e7 --root runs/wm10
-	$(SWEEP) --presets c2-wholemap --learners ippo-curriculum-entropy1e-4 --seeds 2 --frames 1e7 --root runs/wm10
-	$(SWEEP) --presets c4-wholemap --learners ippo-curriculum-entropy1e-4 --seeds 0 1 2 4 --frames 1e7 --root runs/wm10
+	$(SWEEP) --presets c2-wholemap --learners ippo-curriculum-entropy1e-4 --seeds 2 4 --frames 1e7 --root runs/wm10
+	$(SWEEP) --presets c4-wholemap --learners ippo-curriculum-entropy1e-4 --seeds 0 1 2 3 4 --frames 1e7 --root runs/wm10
 	$(SWEEP) --presets c3 c4 --learners moiim-tuned --seeds 0 1 2 3 4 --frames 3e6 --root runs/long3
 	$(PY) -m leaderboard score runs/sweep
 	$(PY) -m leaderboard score runs/long --label 7M
