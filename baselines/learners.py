@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import pandas as pd
 
@@ -26,6 +26,7 @@ from baselines.moaim import MOAIMConfig, MOAIMLearner
 from baselines.mrl import MRLConfig, MRLLearner
 from baselines.search import RandomSearchLearner, RandomSearchRunConfig
 from mining_env.config import PRESETS as ENV_PRESETS
+from mining_env.config import RUNGS
 from moiim.config import PRESETS as MOIIM_PRESETS
 from moiim.config import TrainConfig
 from moiim.run.config import RunConfig
@@ -47,10 +48,10 @@ class LearnerSpec:
     """Whether the learner plays a composition drawn once per run from ``mu`` (``--mu``, ``--mu-from``)."""
     whole_generations: bool = True
     """Whether a run ends at the end of the generation that reaches ``--frames`` (else exactly at it)."""
-    starts_from: tuple[str, str] | None = None
-    """``(learner, rung)``: a run of this learner starts from that learner's run of the same seed on that rung of
-    the same task family (``MARLConfig.init_from``; ``leaderboard.sweep`` finds it under its root). ``None``: from
-    scratch."""
+    starts_from: Mapping[str, tuple[str, str]] | None = None
+    """Rung -> ``(learner, rung)``: a run of this learner on a rung starts from that learner's run of the same seed
+    on that rung of the same task family (``MARLConfig.init_from``; ``leaderboard.sweep`` finds it under its root);
+    it runs on these rungs only. ``None``: from scratch, on every rung."""
 
     @property
     def algorithm(self) -> str:
@@ -75,6 +76,16 @@ def _moiim(family: str, sampling: str) -> Callable[[str], TrainConfig]:
 
 def _defaults(config: type, **changes: Any) -> Callable[[str], RunConfig]:
     return lambda env_preset: config(env_preset=env_preset, **changes)
+
+
+FROM_IPPO_ON_C1 = {rung: ("ippo", "c1") for rung in RUNGS[1:]}
+"""The curricula's start: every rung above ``c1`` from ``ippo``'s run on ``c1``."""
+
+
+def _climbing(learner: str) -> dict[str, tuple[str, str]]:
+    """The ladder climbed a rung at a time: ``c2`` from ``ippo``'s ``c1`` run, each rung above from ``learner``'s
+    run on the rung below."""
+    return {rung: ("ippo" if below == "c1" else learner, below) for below, rung in zip(RUNGS, RUNGS[1:])}
 
 
 _MOIIM_SAMPLING = "sampling its NS-ES parents {} (paper 3.2.2)"
@@ -104,19 +115,25 @@ LEARNERS: dict[str, LearnerSpec] = {
                         "weight over the objectives (spec 4.5)"),
     "ippo-curriculum": LearnerSpec(IPPOLearner, MARLConfig, _defaults(MARLConfig),
                                    "IPPO, the ladder as a curriculum: started from ippo's networks of the same seed on "
-                                   "c1 of the same family, its frames counted (spec 4.5)", starts_from=("ippo", "c1")),
+                                   "c1 of the same family, its frames counted (spec 4.5)", starts_from=FROM_IPPO_ON_C1),
     "ippo-curriculum-entropy0": LearnerSpec(
         IPPOLearner, MARLConfig, _defaults(MARLConfig, entropy_coef=0.0),
         "ippo-curriculum without the entropy bonus on the upper rung: the networks it starts from already explore, "
         "and the bonus flattens a weight's policies once its episodes stop refining; without it nothing bounds a "
         "policy's mean before tanh, and a run can end in NaN (docs/findings.md) (spec 4.5)",
-        starts_from=("ippo", "c1")),
+        starts_from=FROM_IPPO_ON_C1),
     "ippo-curriculum-entropy1e-4": LearnerSpec(
         IPPOLearner, MARLConfig, _defaults(MARLConfig, entropy_coef=1e-4),
         "ippo-curriculum with a tenth of the entropy bonus on the upper rung: between the curriculum, whose bonus "
         "flattens weights once they stop refining, and the no-bonus row; it too can end in NaN, later "
         "(docs/findings.md) (spec 4.5)",
-        starts_from=("ippo", "c1")),
+        starts_from=FROM_IPPO_ON_C1),
+    "ippo-ladder-entropy1e-4": LearnerSpec(
+        IPPOLearner, MARLConfig, _defaults(MARLConfig, entropy_coef=1e-4),
+        "IPPO climbing the ladder a rung at a time, c1 -> c2 -> c3 -> c4: on each rung started from the rung "
+        "below (ippo's run on c1, this row's above it), frames counted with every earlier rung's; the entropy "
+        "bonus of ippo-curriculum-entropy1e-4 (spec 4.5)",
+        starts_from=_climbing("ippo-ladder-entropy1e-4")),
     "mappo": LearnerSpec(MAPPOLearner, MARLConfig, _defaults(MARLConfig),
                          "MAPPO from BenchMARL (the marl extra): as ippo, each class's critic on the global state "
                          "(spec 4.5)"),

@@ -67,6 +67,10 @@ class RunSpec:
             raise ValueError(f"learner={self.learner!r} is unknown; expected one of {', '.join(LEARNERS)}")
         if self.preset not in ENV_PRESETS:
             raise ValueError(f"preset={self.preset!r} is unknown; expected one of {sorted(ENV_PRESETS)}")
+        starts_from = LEARNERS[self.learner].starts_from
+        if starts_from is not None and rung_of(self.preset) not in starts_from:
+            raise ValueError(f"preset={self.preset!r} is invalid for {self.learner}, which starts from a lower rung's "
+                             f"run; expected a preset of the rungs {', '.join(starts_from)}")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed={self.seed!r} is invalid; expected an integer >= 0")
         if not isinstance(self.frames, int) or self.frames < 1:
@@ -88,7 +92,7 @@ class RunSpec:
             control["checkpoint_every"] = self.checkpoint_every
         spec = learner_spec(self.learner)
         if spec.starts_from is not None:
-            learner, rung = spec.starts_from
+            learner, rung = spec.starts_from[rung_of(self.preset)]
             earlier = RunSpec(learner, rung + self.preset.removeprefix(rung_of(self.preset)), self.seed, 1)
             if root is None or not (earlier.directory(root) / DONE).exists():
                 raise ValueError(f"{self.learner} on {self.preset} seed {self.seed} starts from {learner}'s run on "

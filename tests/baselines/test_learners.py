@@ -34,7 +34,16 @@ def test_unknown_names_are_clear_errors():
                                                  ("ippo-curriculum-entropy1e-4", 1e-4)])
 def test_the_curricula_start_from_ippo_on_c1_and_differ_in_the_entropy_bonus_alone(name, entropy_coef):
     plain, variant = LEARNERS["ippo-curriculum"], LEARNERS[name]
-    assert plain.starts_from == variant.starts_from == ("ippo", "c1")
+    assert plain.starts_from == variant.starts_from == {"c2": ("ippo", "c1"), "c3": ("ippo", "c1"),
+                                                        "c4": ("ippo", "c1")}
     for env_preset in ENV_PRESETS:
         assert variant.preset(env_preset) == plain.preset(env_preset).replace(entropy_coef=entropy_coef)
         assert plain.preset(env_preset) == LEARNERS["ippo"].preset(env_preset)
+
+
+def test_the_ladder_climbs_a_rung_at_a_time_with_the_bonus_of_the_1e_4_curriculum():
+    ladder = LEARNERS["ippo-ladder-entropy1e-4"]
+    assert ladder.starts_from == {"c2": ("ippo", "c1"), "c3": ("ippo-ladder-entropy1e-4", "c2"),
+                                  "c4": ("ippo-ladder-entropy1e-4", "c3")}
+    for env_preset in ENV_PRESETS:
+        assert ladder.preset(env_preset) == LEARNERS["ippo-curriculum-entropy1e-4"].preset(env_preset)

@@ -4,6 +4,7 @@ Every comparison is of the files a run writes (``metrics.csv`` but for its wall-
 ``pareto_front.csv``) and of the scores ``leaderboard.score`` computes from them, never of wall time.
 """
 
+import json
 import os
 import shutil
 import signal
@@ -176,6 +177,9 @@ def test_run_specs_name_the_bad_field():
         RunSpec("nsga2", "c3", -1, 10)
     with pytest.raises(ValueError, match="frames=0 is invalid"):
         RunSpec("nsga2", "c3", 0, 0)
+    with pytest.raises(ValueError, match="preset='c1-wholemap' is invalid for ippo-curriculum, which starts from a "
+                                         "lower rung's run; expected a preset of the rungs c2, c3, c4"):
+        RunSpec("ippo-curriculum", "c1-wholemap", 0, 10)
     with pytest.raises(ValueError, match="workers=0 is invalid"):
         sweep([], "unused", workers=0)
     assert np.array_equal([s.seed for s in grid(["nsga2"], ["c3"], [3, 1], 10)], [3, 1])
@@ -188,3 +192,18 @@ def test_a_run_spec_is_its_learners_config_of_the_preset_with_its_seed_and_frame
         PRESETS["paper-c4-wholemap"].replace(sampling="uniform", total_frames=10)
     assert RunSpec("nsga2", "c1", 1, 10, checkpoint_every=3).config() == \
         NSGA2Config(env_preset="c1", seed=1, total_frames=10, checkpoint_every=3)
+
+
+@pytest.mark.parametrize("learner, preset, earlier", [
+    ("ippo-curriculum", "c4-wholemap", "c1-wholemap/ippo"),
+    ("ippo-ladder-entropy1e-4", "c2", "c1/ippo"),
+    ("ippo-ladder-entropy1e-4", "c3-wholemap", "c2-wholemap/ippo-ladder-entropy1e-4"),
+    ("ippo-ladder-entropy1e-4", "c4", "c3/ippo-ladder-entropy1e-4")])
+def test_a_run_that_starts_from_another_finds_it_on_its_rung_below_in_its_family(tmp_path, learner, preset, earlier):
+    start = tmp_path / earlier / "seed3"
+    start.mkdir(parents=True)
+    spec = RunSpec(learner, preset, 3, 10)
+    with pytest.raises(ValueError, match=f"starts from .* on {earlier.split('/')[0]}, which has not finished"):
+        spec.config(tmp_path)
+    (start / DONE).write_text(json.dumps({"frames_asked": 1, "frames": 1}))
+    assert spec.config(tmp_path).init_from == str(start)
