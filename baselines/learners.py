@@ -132,7 +132,7 @@ LEARNERS: dict[str, LearnerSpec] = {
         IPPOLearner, MARLConfig, _defaults(MARLConfig, entropy_coef=1e-4),
         "IPPO climbing the ladder a rung at a time, c1 -> c2 -> c3 -> c4: on each rung started from the rung "
         "below (ippo's run on c1, this row's above it), frames counted with every earlier rung's; the entropy "
-        "bonus of ippo-curriculum-entropy1e-4 (spec 4.5)",
+        "bonus of ippo-curriculum-entropy1e-4, and as there a run can end in NaN (docs/findings.md) (spec 4.5)",
         starts_from=_climbing("ippo-ladder-entropy1e-4")),
     "mappo": LearnerSpec(MAPPOLearner, MARLConfig, _defaults(MARLConfig),
                          "MAPPO from BenchMARL (the marl extra): as ippo, each class's critic on the global state "

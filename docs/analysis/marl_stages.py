@@ -10,7 +10,10 @@ loads its last checkpoint (``baselines.marl``: the networks, the generators), co
 ``n_envs`` episodes per weight with the stochastic policies, as the next iteration of the run would, and prints
 per weight: the ores at each stage when the episodes end (summed over them), the share of episodes in which some
 ore got at least that far, and per class the policy's mean ``|loc|`` and mean ``scale`` (BenchMARL's
-``TanhNormal``: ``loc`` 0 and ``scale`` about 0.87 is its widest, near the uniform law on ``[-1, 1]``).
+``TanhNormal``: ``loc`` 0 and ``scale`` about 0.87 is its widest, near the uniform law on ``[-1, 1]``), its largest
+``|loc|`` and its actions' lowest stored log-probability (past ``|loc|`` of about 9 float32's ``tanh`` rounds to 1, the
+log-probability of an action stored at the bound is taken far from where it was drawn, and the next update can
+overflow PPO's ratio: the run ends in NaN).
 """
 
 from __future__ import annotations
@@ -51,6 +54,8 @@ def weight_rows(run: Path) -> list[dict]:
         for group in experiment.group_map:
             row[f"{group}_loc"] = float(batch.get((group, "loc")).abs().mean())
             row[f"{group}_scale"] = float(batch.get((group, "scale")).mean())
+            row[f"{group}_loc_max"] = float(batch.get((group, "loc")).abs().max())
+            row[f"{group}_log_prob_min"] = float(batch.get((group, "log_prob")).min())
         rows.append(row)
     return rows
 

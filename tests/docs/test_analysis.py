@@ -115,6 +115,7 @@ def test_the_marl_scripts_read_how_far_a_runs_episodes_get(tmp_path):
     rows = [dict(zip(header, line.split())) for line in stages[3:]]
     assert "ores_refined" in header and "refiner_scale" in header and len(rows) == 1
     row = rows[0]  # one iteration of 2 episodes, each of whose 8 ores is at one stage at the end
+    assert float(row["rover_loc_max"]) >= float(row["rover_loc"]) and float(row["rover_log_prob_min"]) < 0
     assert (int(row["weight"]), int(row["episodes"])) == (0, 2)
     assert sum(int(row[f"ores_{name}"]) for name in ("unmarked", "marked", "extracted", "refined")) == 2 * 8
     assert "iterations collected an episode that refines" in script("marl_exploration", tmp_path / "u0.0", cwd=tmp_path)
