@@ -31,6 +31,7 @@ whole episodes, so a checkpoint falls between episodes and a resumed collector s
 from __future__ import annotations
 
 import copy
+import functools
 import logging
 import random
 import tempfile
@@ -79,10 +80,9 @@ class MARLConfig(RunConfig):
     entropy_coef: float = 0.001
     """Entropy bonus. BenchMARL's default, 0, lets the policies' spread collapse early: with one weight on
     ``c1-wholemap`` (1.5 M frames) IPPO refines 62.5 % of layouts 0 and 1 at 0, 87.5 and 75 % at 0.001, 37.5 % of
-    layout 0 at 0.01 (docs/findings.md). The bonus also pays against saturating ``tanh`` (a TanhNormal's entropy
-    falls as its mean before ``tanh`` grows): at 0, on ``c2-wholemap``, an excavator's action was stored with a
-    log-probability of -3e5 (a mean before ``tanh`` far past what float32's ``tanh`` tells from 1), PPO's ratio
-    overflowed and the update was NaN (``ippo-curriculum-entropy0``, docs/findings.md). [A]"""
+    layout 0 at 0.01 (docs/findings.md). The bonus also holds back a saturating ``tanh`` (a TanhNormal's entropy
+    falls as its mean before ``tanh`` grows), whose actions are stored far in the Gaussian's tail
+    (``MAX_LOG_RATIO``). [A]"""
     normalize_advantage: bool = False
     """Standardise each minibatch's advantages over all its agent-steps of the class (whose agents share one
     policy), as CleanRL's and SB3's PPO do (``ClipPPOLoss``'s option, which BenchMARL's IPPO and MAPPO leave off:
@@ -157,6 +157,37 @@ def actor_vectors(experiment) -> dict[str, torch.Tensor]:
     return vectors
 
 
+MAX_LOG_RATIO = 20.0
+"""PPO's log-ratio ``log pi_new(a) - log pi_old(a)`` is capped here before ``exp`` (a ratio of about 4.9e8).
+A TanhNormal whose mean before ``tanh`` has grown past what float32's ``tanh`` tells from the bound stores its action
+at the bound, and that action's log-probability is taken far in the Gaussian's tail (-1,843 and -306,620 were seen);
+one update can then move it by more than float32's ``exp`` holds (88), the clipped surrogate is ``inf`` (its
+gradient NaN), and the run ends. Under the cap the loss is PPO's, bit for bit; above it a sample's ratio is the cap:
+where the advantage is positive PPO's clipping has already taken that sample's gradient away, where it is negative
+the sample no longer pulls the update."""
+
+
+@functools.cache
+def _ratio_capped_loss():
+    """TorchRL's ``ClipPPOLoss`` with its log-ratio capped at ``MAX_LOG_RATIO``."""
+    from torchrl.objectives import ClipPPOLoss
+
+    class RatioCappedClipPPOLoss(ClipPPOLoss):
+        def _log_weight(self, tensordict, adv_shape):
+            log_weight, dist, kl_approx = super()._log_weight(tensordict, adv_shape)
+            return log_weight.clamp(max=MAX_LOG_RATIO), dist, kl_approx
+
+    return ClipPPOLoss, RatioCappedClipPPOLoss
+
+
+def _cap_log_ratio(loss) -> None:
+    """Make ``loss``, the ``ClipPPOLoss`` BenchMARL built, cap its log-ratio (the subclass adds no state)."""
+    plain, capped = _ratio_capped_loss()
+    if type(loss) is not plain:
+        raise TypeError(f"BenchMARL's loss is a {type(loss).__name__}; expected TorchRL's ClipPPOLoss")
+    loss.__class__ = capped
+
+
 def nonfinite_networks(experiment) -> list[str]:
     """The networks of ``experiment`` (``"excavator actor"``, ``"rover critic"``, ...) holding a non-finite
     parameter."""
@@ -218,6 +249,7 @@ class _MARLLearner:
         for experiment in self.experiments:
             for loss in experiment.losses.values():
                 loss.normalize_advantage = config.normalize_advantage
+                _cap_log_ratio(loss)
         self._batches = [iter(experiment.collector) for experiment in self.experiments]
         self.generation = 0
         self.frames = self._start_from(config.init_from) if config.init_from else 0
@@ -264,9 +296,9 @@ class _MARLLearner:
                 raise FloatingPointError(
                     f"{self.ALGORITHM}'s update of generation {self.generation + 1} left non-finite parameters in "
                     f"{', '.join(broken)} (the experiment of weights {self.config.weights[i]}); the run directory "
-                    f"keeps its last checkpoint, from which a resumed run repeats this update. Change entropy_coef "
-                    f"(a policy whose mean saturates tanh can overflow PPO's ratio; the bonus holds the mean back), "
-                    f"max_grad_norm or lr")
+                    f"keeps its last checkpoint, from which a resumed run repeats this update. Change lr or "
+                    f"max_grad_norm (a step too large for float32), or entropy_coef (the bonus holds a policy's mean "
+                    f"back from saturating tanh)")
         teams = torch.stack([self.team_vectors(experiment) for experiment in self.experiments])  # (W, S, D)
         evaluation = self.evaluator.evaluate(np.tile(self.classes, (len(teams), 1)), teams.reshape(-1, n_parameters()))
         self.frames += len(self.experiments) * self.config.n_envs * self.env.max_steps + evaluation.frames

@@ -1,6 +1,7 @@
 """baselines.marl: BenchMARL's IPPO and MAPPO as learners of the run layer: their deterministic actors are the spec 2
 actor, a tiny seeded run writes a run directory the leaderboard validates, and a killed run resumes bit for bit."""
 
+import copy
 import os
 import signal
 import subprocess
@@ -138,3 +139,34 @@ def test_an_update_that_leaves_nonfinite_parameters_stops_the_run_naming_the_net
     with pytest.raises(FloatingPointError, match=r"generation 1 left non-finite parameters in rover actor.*"
                                                  r"weights \(0\.5, 0\.5\).*entropy_coef"):
         learner.step()
+
+
+def test_the_ppo_loss_caps_the_log_ratio_so_an_action_stored_far_in_the_tail_updates_finitely():
+    from torchrl.objectives import ClipPPOLoss
+
+    learner = LEARNERS["ippo"].learner(tiny("ippo", total_frames=GENERATION))
+    experiment = learner.experiments[0]
+    group = "rover"
+    batch = next(learner._batches[0]).detach().exclude(*experiment._get_excluded_keys(group))
+    batch = experiment.algorithm.process_batch(group, batch).reshape(-1)
+    capped = experiment.losses[group]
+    plain = copy.deepcopy(capped)
+    plain.__class__ = ClipPPOLoss
+
+    def objective_and_gradients(loss, data):
+        loss.zero_grad()
+        objective = loss(data.clone())["loss_objective"]
+        objective.backward()
+        return objective.detach(), [p.grad.clone() for p in loss.actor_network_params.values(True, True)]
+
+    # an ordinary batch: under the cap the loss is TorchRL's, bit for bit
+    (ours, our_gradients), (theirs, their_gradients) = (objective_and_gradients(loss, batch) for loss in (capped, plain))
+    assert torch.isfinite(ours) and torch.equal(ours, theirs)
+    assert all(torch.equal(a, b) for a, b in zip(our_gradients, their_gradients))
+    # one action stored at a log-probability deep in the tail (as a saturated tanh stores it): TorchRL's ratio overflows
+    tail = batch.clone()
+    tail[group, "log_prob"][0] = -1e4
+    objective, gradients = objective_and_gradients(plain, tail)
+    assert not (torch.isfinite(objective) and all(torch.isfinite(g).all() for g in gradients))
+    objective, gradients = objective_and_gradients(capped, tail)
+    assert torch.isfinite(objective) and all(torch.isfinite(g).all() for g in gradients)
