@@ -82,7 +82,7 @@ class MARLConfig(RunConfig):
     ``c1-wholemap`` (1.5 M frames) IPPO refines 62.5 % of layouts 0 and 1 at 0, 87.5 and 75 % at 0.001, 37.5 % of
     layout 0 at 0.01 (docs/findings.md). The bonus also holds back a saturating ``tanh`` (a TanhNormal's entropy
     falls as its mean before ``tanh`` grows), whose actions are stored far in the Gaussian's tail
-    (``MAX_LOG_RATIO``). [A]"""
+    (``_drop_overflowing_ratios``). [A]"""
     normalize_advantage: bool = False
     """Standardise each minibatch's advantages over all its agent-steps of the class (whose agents share one
     policy), as CleanRL's and SB3's PPO do (``ClipPPOLoss``'s option, which BenchMARL's IPPO and MAPPO leave off:
@@ -157,35 +157,39 @@ def actor_vectors(experiment) -> dict[str, torch.Tensor]:
     return vectors
 
 
-MAX_LOG_RATIO = 20.0
-"""PPO's log-ratio ``log pi_new(a) - log pi_old(a)`` is capped here before ``exp`` (a ratio of about 4.9e8).
-A TanhNormal whose mean before ``tanh`` has grown past what float32's ``tanh`` tells from the bound stores its action
-at the bound, and that action's log-probability is taken far in the Gaussian's tail (-1,843 and -306,620 were seen);
-one update can then move it by more than float32's ``exp`` holds (88), the clipped surrogate is ``inf`` (its
-gradient NaN), and the run ends. Under the cap the loss is PPO's, bit for bit; above it a sample's ratio is the cap:
-where the advantage is positive PPO's clipping has already taken that sample's gradient away, where it is negative
-the sample no longer pulls the update."""
+def _drop_overflowing_ratios(log_weight: torch.Tensor) -> torch.Tensor:
+    """PPO's log-ratios ``log pi_new(a) - log pi_old(a)``, where a sample whose ratio float32's ``exp`` cannot hold
+    (above ``log`` of the dtype's largest number, 88.7 in float32) has 0 instead, with no gradient: it drops out of
+    the update, as PPO's clipping drops a sample past ``1 + clip_epsilon`` with a positive advantage.
+
+    A TanhNormal whose mean before ``tanh`` has grown past what float32's ``tanh`` tells from the bound stores its
+    action at the bound, with a log-probability far in the Gaussian's tail (-1,843 and -306,620 were seen), and one
+    update can move it by hundreds: TorchRL's clipped surrogate is then ``inf`` or its gradient NaN, whatever the
+    advantage, and the run ends. Every other sample is TorchRL's, bit for bit, so a run TorchRL finishes is
+    unchanged."""
+    limit = float(np.log(torch.finfo(log_weight.dtype).max))
+    return torch.where(log_weight > limit, torch.zeros_like(log_weight), log_weight)
 
 
 @functools.cache
-def _ratio_capped_loss():
-    """TorchRL's ``ClipPPOLoss`` with its log-ratio capped at ``MAX_LOG_RATIO``."""
+def _ratio_guarded_loss():
+    """TorchRL's ``ClipPPOLoss``, and its subclass whose log-ratios go through ``_drop_overflowing_ratios``."""
     from torchrl.objectives import ClipPPOLoss
 
-    class RatioCappedClipPPOLoss(ClipPPOLoss):
+    class OverflowGuardedClipPPOLoss(ClipPPOLoss):
         def _log_weight(self, tensordict, adv_shape):
             log_weight, dist, kl_approx = super()._log_weight(tensordict, adv_shape)
-            return log_weight.clamp(max=MAX_LOG_RATIO), dist, kl_approx
+            return _drop_overflowing_ratios(log_weight), dist, kl_approx
 
-    return ClipPPOLoss, RatioCappedClipPPOLoss
+    return ClipPPOLoss, OverflowGuardedClipPPOLoss
 
 
-def _cap_log_ratio(loss) -> None:
-    """Make ``loss``, the ``ClipPPOLoss`` BenchMARL built, cap its log-ratio (the subclass adds no state)."""
-    plain, capped = _ratio_capped_loss()
+def _guard_ratios(loss) -> None:
+    """Make ``loss``, the ``ClipPPOLoss`` BenchMARL built, drop overflowing ratios (the subclass adds no state)."""
+    plain, guarded = _ratio_guarded_loss()
     if type(loss) is not plain:
         raise TypeError(f"BenchMARL's loss is a {type(loss).__name__}; expected TorchRL's ClipPPOLoss")
-    loss.__class__ = capped
+    loss.__class__ = guarded
 
 
 def nonfinite_networks(experiment) -> list[str]:
@@ -249,7 +253,7 @@ class _MARLLearner:
         for experiment in self.experiments:
             for loss in experiment.losses.values():
                 loss.normalize_advantage = config.normalize_advantage
-                _cap_log_ratio(loss)
+                _guard_ratios(loss)
         self._batches = [iter(experiment.collector) for experiment in self.experiments]
         self.generation = 0
         self.frames = self._start_from(config.init_from) if config.init_from else 0

@@ -141,7 +141,7 @@ def test_an_update_that_leaves_nonfinite_parameters_stops_the_run_naming_the_net
         learner.step()
 
 
-def test_the_ppo_loss_caps_the_log_ratio_so_an_action_stored_far_in_the_tail_updates_finitely():
+def test_the_ppo_loss_drops_a_ratio_past_float32_so_an_action_stored_far_in_the_tail_updates_finitely():
     from torchrl.objectives import ClipPPOLoss
 
     learner = LEARNERS["ippo"].learner(tiny("ippo", total_frames=GENERATION))
@@ -149,8 +149,8 @@ def test_the_ppo_loss_caps_the_log_ratio_so_an_action_stored_far_in_the_tail_upd
     group = "rover"
     batch = next(learner._batches[0]).detach().exclude(*experiment._get_excluded_keys(group))
     batch = experiment.algorithm.process_batch(group, batch).reshape(-1)
-    capped = experiment.losses[group]
-    plain = copy.deepcopy(capped)
+    guarded = experiment.losses[group]
+    plain = copy.deepcopy(guarded)
     plain.__class__ = ClipPPOLoss
 
     def objective_and_gradients(loss, data):
@@ -159,8 +159,8 @@ def test_the_ppo_loss_caps_the_log_ratio_so_an_action_stored_far_in_the_tail_upd
         objective.backward()
         return objective.detach(), [p.grad.clone() for p in loss.actor_network_params.values(True, True)]
 
-    # an ordinary batch: under the cap the loss is TorchRL's, bit for bit
-    (ours, our_gradients), (theirs, their_gradients) = (objective_and_gradients(loss, batch) for loss in (capped, plain))
+    # an ordinary batch: the loss is TorchRL's, bit for bit
+    (ours, our_gradients), (theirs, their_gradients) = (objective_and_gradients(loss, batch) for loss in (guarded, plain))
     assert torch.isfinite(ours) and torch.equal(ours, theirs)
     assert all(torch.equal(a, b) for a, b in zip(our_gradients, their_gradients))
     # one action stored at a log-probability deep in the tail (as a saturated tanh stores it): TorchRL's ratio overflows
@@ -168,5 +168,5 @@ def test_the_ppo_loss_caps_the_log_ratio_so_an_action_stored_far_in_the_tail_upd
     tail[group, "log_prob"][0] = -1e4
     objective, gradients = objective_and_gradients(plain, tail)
     assert not (torch.isfinite(objective) and all(torch.isfinite(g).all() for g in gradients))
-    objective, gradients = objective_and_gradients(capped, tail)
+    objective, gradients = objective_and_gradients(guarded, tail)
     assert torch.isfinite(objective) and all(torch.isfinite(g).all() for g in gradients)
