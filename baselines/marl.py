@@ -33,6 +33,7 @@ from __future__ import annotations
 import copy
 import functools
 import logging
+import math
 import random
 import tempfile
 import warnings
@@ -82,7 +83,7 @@ class MARLConfig(RunConfig):
     ``c1-wholemap`` (1.5 M frames) IPPO refines 62.5 % of layouts 0 and 1 at 0, 87.5 and 75 % at 0.001, 37.5 % of
     layout 0 at 0.01 (docs/findings.md). The bonus also holds back a saturating ``tanh`` (a TanhNormal's entropy
     falls as its mean before ``tanh`` grows), whose actions are stored far in the Gaussian's tail
-    (``_drop_overflowing_ratios``). [A]"""
+    (``MAX_LOG_RATIO``). [A]"""
     normalize_advantage: bool = False
     """Standardise each minibatch's advantages over all its agent-steps of the class (whose agents share one
     policy), as CleanRL's and SB3's PPO do (``ClipPPOLoss``'s option, which BenchMARL's IPPO and MAPPO leave off:
@@ -157,46 +158,63 @@ def actor_vectors(experiment) -> dict[str, torch.Tensor]:
     return vectors
 
 
-def _drop_overflowing_ratios(log_weight: torch.Tensor) -> torch.Tensor:
-    """PPO's log-ratios ``log pi_new(a) - log pi_old(a)``, where a sample whose ratio float32's ``exp`` cannot hold
-    (above ``log`` of the dtype's largest number, 88.7 in float32) has 0 instead, with no gradient: it drops out of
-    the update, as PPO's clipping drops a sample past ``1 + clip_epsilon`` with a positive advantage.
+MAX_LOG_RATIO = 20.0
+"""Where one class's PPO update of an iteration leaves non-finite parameters, it is redone from its start with PPO's
+log-ratio ``log pi_new(a) - log pi_old(a)`` capped here (a ratio of about 4.9e8), so that a sample past the cap has
+no gradient, as PPO's clipping takes it from a sample past ``1 + clip_epsilon`` with a positive advantage.
 
-    A TanhNormal whose mean before ``tanh`` has grown past what float32's ``tanh`` tells from the bound stores its
-    action at the bound, with a log-probability far in the Gaussian's tail (-1,843 and -306,620 were seen), and one
-    update can move it by hundreds: TorchRL's clipped surrogate is then ``inf`` or its gradient NaN, whatever the
-    advantage, and the run ends. Every other sample is TorchRL's, bit for bit, so a run TorchRL finishes is
-    unchanged."""
-    limit = float(np.log(torch.finfo(log_weight.dtype).max))
-    return torch.where(log_weight > limit, torch.zeros_like(log_weight), log_weight)
+A TanhNormal whose mean before ``tanh`` has grown past what float32's ``tanh`` tells from the bound stores its action
+at the bound, with a log-probability far in the Gaussian's tail (-1,843 and -306,620 were seen), and one update can
+move it by tens or hundreds: TorchRL's clipped surrogate or its gradient overflows, the parameters turn NaN, and the
+run would end there. Every update that stays finite is TorchRL's as it is, so a run that TorchRL finishes is
+unchanged, bit for bit."""
 
 
 @functools.cache
-def _ratio_guarded_loss():
-    """TorchRL's ``ClipPPOLoss``, and its subclass whose log-ratios go through ``_drop_overflowing_ratios``."""
+def _ratio_capped_loss():
+    """TorchRL's ``ClipPPOLoss`` with a cap on its log-ratio, ``max_log_ratio`` (``inf``: TorchRL's loss)."""
     from torchrl.objectives import ClipPPOLoss
 
-    class OverflowGuardedClipPPOLoss(ClipPPOLoss):
+    class RatioCappedClipPPOLoss(ClipPPOLoss):
+        max_log_ratio = math.inf
+
         def _log_weight(self, tensordict, adv_shape):
             log_weight, dist, kl_approx = super()._log_weight(tensordict, adv_shape)
-            return _drop_overflowing_ratios(log_weight), dist, kl_approx
+            return log_weight.clamp(max=self.max_log_ratio), dist, kl_approx
 
-    return ClipPPOLoss, OverflowGuardedClipPPOLoss
+    return ClipPPOLoss, RatioCappedClipPPOLoss
 
 
-def _guard_ratios(loss) -> None:
-    """Make ``loss``, the ``ClipPPOLoss`` BenchMARL built, drop overflowing ratios (the subclass adds no state)."""
-    plain, guarded = _ratio_guarded_loss()
+def _allow_ratio_cap(loss) -> None:
+    """Make ``loss``, the ``ClipPPOLoss`` BenchMARL built, one whose log-ratio can be capped (no state is added)."""
+    plain, capped = _ratio_capped_loss()
     if type(loss) is not plain:
         raise TypeError(f"BenchMARL's loss is a {type(loss).__name__}; expected TorchRL's ClipPPOLoss")
-    loss.__class__ = guarded
+    loss.__class__ = capped
 
 
-def nonfinite_networks(experiment) -> list[str]:
-    """The networks of ``experiment`` (``"excavator actor"``, ``"rover critic"``, ...) holding a non-finite
-    parameter."""
+def _update_state(experiment, group: str) -> dict[str, Any]:
+    """A copy of what one class's update changes: its networks, its optimizers, its minibatch sampler and the torch
+    generator that sampler draws from."""
+    return copy.deepcopy({
+        "loss": experiment.losses[group].state_dict(),
+        "optimizers": {name: opt.state_dict() for name, opt in experiment.optimizers[group].items()},
+        "sampler": experiment.replay_buffers[group].sampler.state_dict(), "torch_rng": torch.get_rng_state()})
+
+
+def _load_update_state(experiment, group: str, state: dict[str, Any]) -> None:
+    experiment.losses[group].load_state_dict(state["loss"])
+    for name, optimizer in experiment.optimizers[group].items():
+        optimizer.load_state_dict(state["optimizers"][name])
+    experiment.replay_buffers[group].sampler.load_state_dict(state["sampler"])
+    torch.set_rng_state(state["torch_rng"])
+
+
+def nonfinite_networks(experiment, groups=None) -> list[str]:
+    """The networks of ``experiment`` (``"excavator actor"``, ``"rover critic"``, ...; of ``groups`` only, if given)
+    holding a non-finite parameter."""
     return [f"{group} {network}" for group, loss in experiment.losses.items() for network in ("actor", "critic")
-            if not all(torch.isfinite(p).all() for p in
+            if (groups is None or group in groups) and not all(torch.isfinite(p).all() for p in
                        getattr(loss, f"{network}_network_params").values(include_nested=True, leaves_only=True))]
 
 
@@ -253,7 +271,7 @@ class _MARLLearner:
         for experiment in self.experiments:
             for loss in experiment.losses.values():
                 loss.normalize_advantage = config.normalize_advantage
-                _guard_ratios(loss)
+                _allow_ratio_cap(loss)
         self._batches = [iter(experiment.collector) for experiment in self.experiments]
         self.generation = 0
         self.frames = self._start_from(config.init_from) if config.init_from else 0
@@ -299,7 +317,8 @@ class _MARLLearner:
                 # raised here, before the engine refuses the NaN actions they would play, so that the error says why
                 raise FloatingPointError(
                     f"{self.ALGORITHM}'s update of generation {self.generation + 1} left non-finite parameters in "
-                    f"{', '.join(broken)} (the experiment of weights {self.config.weights[i]}); the run directory "
+                    f"{', '.join(broken)} (the experiment of weights {self.config.weights[i]}), redone with PPO's "
+                    f"log-ratio capped at {MAX_LOG_RATIO:g} too; the run directory "
                     f"keeps its last checkpoint, from which a resumed run repeats this update. Change lr or "
                     f"max_grad_norm (a step too large for float32), or entropy_coef (the bonus holds a policy's mean "
                     f"back from saturating tanh)")
@@ -310,28 +329,51 @@ class _MARLLearner:
         self.front.add(evaluation.phi, evaluation.phi_normalised, evaluation.refined_fraction, teams)
         self.generation += 1
 
-    @staticmethod
-    def _iteration(experiment, batches) -> float:
+    def _iteration(self, experiment, batches) -> float:
         """One iteration of BenchMARL's ``Experiment._collection_loop``: collect, then train every group; returns
         the mean team return of the episodes collected (the reward summed over an episode, one agent's)."""
         batch = next(batches)
         experiment.total_frames += batch.numel()
         batch = batch.detach()
-        config, on_policy = experiment.config, experiment.on_policy
+        config = experiment.config
         for group in experiment.train_group_map:
             group_batch = batch.exclude(*experiment._get_excluded_keys(group)).to(config.train_device)
             group_batch = experiment.algorithm.process_batch(group, group_batch).reshape(-1)
             buffer = experiment.replay_buffers[group]
             buffer.extend(group_batch.to(buffer.storage.device))
-            for _ in range(config.n_optimizer_steps(on_policy)):
-                for _ in range(-(-config.train_batch_size(on_policy) // config.train_minibatch_size(on_policy))):
-                    experiment._optimizer_loop(group)
+            self._update(experiment, group)
         experiment.collector.update_policy_weights_()
         experiment.n_iters_performed += 1
         group = next(iter(experiment.group_map))
         done = batch.get(("next", "done")).squeeze(-1)
         episode = batch.get(("next", group, "episode_reward"))[..., 0, 0]  # the team reward: any agent's
         return float(episode[done].mean())
+
+    def _update(self, experiment, group: str) -> bool:
+        """One class's PPO update of an iteration (its passes over the minibatches, as BenchMARL's loop runs them);
+        if it leaves non-finite parameters, redone from its start with the log-ratio capped (``MAX_LOG_RATIO``).
+        Whether it was redone."""
+        before = _update_state(experiment, group)
+        self._ppo_passes(experiment, group)
+        if not nonfinite_networks(experiment, [group]):
+            return False
+        _load_update_state(experiment, group, before)
+        loss = experiment.losses[group]
+        loss.max_log_ratio = MAX_LOG_RATIO
+        try:
+            self._ppo_passes(experiment, group)
+        finally:
+            loss.max_log_ratio = math.inf
+        warnings.warn(f"{self.ALGORITHM}: generation {self.generation + 1}, {group}'s update left non-finite "
+                      f"parameters; redone with PPO's log-ratio capped at {MAX_LOG_RATIO:g}", RuntimeWarning)
+        return True
+
+    @staticmethod
+    def _ppo_passes(experiment, group: str) -> None:
+        config, on_policy = experiment.config, experiment.on_policy
+        for _ in range(config.n_optimizer_steps(on_policy)):
+            for _ in range(-(-config.train_batch_size(on_policy) // config.train_minibatch_size(on_policy))):
+                experiment._optimizer_loop(group)
 
     def team_vectors(self, experiment) -> torch.Tensor:
         """``(S, D)``: each slot of the run's team plays its class's deterministic actor."""

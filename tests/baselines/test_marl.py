@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,8 @@ import torch
 pytest.importorskip("benchmarl", reason="the marl extra (pip install -e '.[marl]')")
 
 from baselines.learners import LEARNERS  # noqa: E402
-from baselines.marl import actor_vectors, nonfinite_networks  # noqa: E402
+from baselines.marl import (MAX_LOG_RATIO, _load_update_state, _update_state, actor_vectors,  # noqa: E402
+                            nonfinite_networks)
 from leaderboard.validate import validate_run  # noqa: E402
 from moiim.policy import PolicyStack  # noqa: E402
 from moiim.run.directory import METRIC_COLUMNS, config_json  # noqa: E402
@@ -141,17 +143,24 @@ def test_an_update_that_leaves_nonfinite_parameters_stops_the_run_naming_the_net
         learner.step()
 
 
-def test_the_ppo_loss_drops_a_ratio_past_float32_so_an_action_stored_far_in_the_tail_updates_finitely():
+def _group_batch(learner, group, stored_log_prob=None):
+    """One iteration's processed batch of ``group`` from the learner's first experiment, optionally with the first
+    frame's actions stored at ``stored_log_prob`` (as a saturated tanh stores them: far in the Gaussian's tail)."""
+    experiment = learner.experiments[0]
+    batch = next(learner._batches[0]).detach().exclude(*experiment._get_excluded_keys(group))
+    batch = experiment.algorithm.process_batch(group, batch).reshape(-1)
+    if stored_log_prob is not None:
+        batch[group, "log_prob"][0] = stored_log_prob
+    return batch
+
+
+def test_the_ppo_loss_is_torchrls_bit_for_bit_and_capped_only_when_asked():
     from torchrl.objectives import ClipPPOLoss
 
     learner = LEARNERS["ippo"].learner(tiny("ippo", total_frames=GENERATION))
-    experiment = learner.experiments[0]
-    group = "rover"
-    batch = next(learner._batches[0]).detach().exclude(*experiment._get_excluded_keys(group))
-    batch = experiment.algorithm.process_batch(group, batch).reshape(-1)
-    guarded = experiment.losses[group]
-    plain = copy.deepcopy(guarded)
-    plain.__class__ = ClipPPOLoss
+    ours = learner.experiments[0].losses["rover"]
+    theirs = copy.deepcopy(ours)
+    theirs.__class__ = ClipPPOLoss
 
     def objective_and_gradients(loss, data):
         loss.zero_grad()
@@ -159,14 +168,42 @@ def test_the_ppo_loss_drops_a_ratio_past_float32_so_an_action_stored_far_in_the_
         objective.backward()
         return objective.detach(), [p.grad.clone() for p in loss.actor_network_params.values(True, True)]
 
-    # an ordinary batch: the loss is TorchRL's, bit for bit
-    (ours, our_gradients), (theirs, their_gradients) = (objective_and_gradients(loss, batch) for loss in (guarded, plain))
-    assert torch.isfinite(ours) and torch.equal(ours, theirs)
-    assert all(torch.equal(a, b) for a, b in zip(our_gradients, their_gradients))
-    # one action stored at a log-probability deep in the tail (as a saturated tanh stores it): TorchRL's ratio overflows
-    tail = batch.clone()
-    tail[group, "log_prob"][0] = -1e4
-    objective, gradients = objective_and_gradients(plain, tail)
-    assert not (torch.isfinite(objective) and all(torch.isfinite(g).all() for g in gradients))
-    objective, gradients = objective_and_gradients(guarded, tail)
-    assert torch.isfinite(objective) and all(torch.isfinite(g).all() for g in gradients)
+    def finite(objective, gradients):
+        return bool(torch.isfinite(objective) and all(torch.isfinite(g).all() for g in gradients))
+
+    for batch in (_group_batch(learner, "rover"), _group_batch(learner, "rover", stored_log_prob=-1e4)):
+        (a, a_gradients), (b, b_gradients) = (objective_and_gradients(loss, batch) for loss in (ours, theirs))
+        assert a.equal(b) or not (torch.isfinite(a) or torch.isfinite(b))
+        assert all(torch.equal(x, y) or not finite(a, a_gradients) for x, y in zip(a_gradients, b_gradients))
+    assert finite(*objective_and_gradients(ours, _group_batch(learner, "rover")))
+    # an action stored at log-probability -1e4: one update moves the ratio past float32, unless capped
+    tail = _group_batch(learner, "rover", stored_log_prob=-1e4)
+    assert not finite(*objective_and_gradients(theirs, tail))
+    ours.max_log_ratio = MAX_LOG_RATIO
+    assert finite(*objective_and_gradients(ours, tail))
+
+
+def test_an_update_that_turns_nonfinite_is_redone_with_the_ratio_capped_and_a_finite_one_is_left_alone():
+    learner = LEARNERS["ippo"].learner(tiny("ippo", total_frames=GENERATION))
+    experiment = learner.experiments[0]
+    buffer = experiment.replay_buffers["rover"]
+    for stored_log_prob, redone in ((None, False), (-1e4, True)):
+        buffer.extend(_group_batch(learner, "rover", stored_log_prob))
+        before = _update_state(experiment, "rover")
+        learner._ppo_passes(experiment, "rover")  # TorchRL's update as it is
+        plain = _update_state(experiment, "rover")
+        assert bool(nonfinite_networks(experiment, ["rover"])) == redone
+        _load_update_state(experiment, "rover", before)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            assert learner._update(experiment, "rover") == redone
+        assert nonfinite_networks(experiment) == []
+        assert experiment.losses["rover"].max_log_ratio == float("inf")
+        assert [str(w.message) for w in caught if w.category is RuntimeWarning] == (
+            ["ippo: generation 1, rover's update left non-finite parameters; redone with PPO's log-ratio capped at 20"]
+            if redone else [])
+        if not redone:  # left alone: the same networks, optimizer states and generator as TorchRL's update gives
+            after = _update_state(experiment, "rover")
+            assert all(torch.equal(a, plain["loss"][k]) if torch.is_tensor(a) else a == plain["loss"][k]
+                       for k, a in after["loss"].items())
+            assert torch.equal(after["torch_rng"], plain["torch_rng"])
