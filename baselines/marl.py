@@ -12,7 +12,8 @@ and ore's position, the ores' stages, the step), IPPO's each agent's observation
 One generation (a ``metrics.csv`` row) is one BenchMARL iteration of every weight's experiment in turn: collect
 ``n_envs`` whole episodes with the stochastic policies, then ``ppo_epochs`` passes of PPO over them in
 ``minibatches`` minibatches per class, as BenchMARL's own loop does (``Experiment._collection_loop``, whose body
-this module runs one iteration at a time so that the run layer can checkpoint between them). Then each weight's
+this module runs one iteration at a time so that the run layer can checkpoint between them; a class's update that
+leaves non-finite parameters is redone with PPO's log-ratio capped, ``MAX_LOG_RATIO``). Then each weight's
 deterministic team (every agent plays ``tanh`` of its policy's mean: the spec 2 actor, 20 -> 64 -> 64 -> 64 -> 3,
 ReLU, whose weights ``actor_vectors`` reads out of BenchMARL's network) plays one episode on the run's layout
 through ``moiim.evaluation.TeamEvaluator``; the front is the non-dominated set of every team so evaluated, with

@@ -119,6 +119,12 @@ def test_the_marl_scripts_read_how_far_a_runs_episodes_get(tmp_path):
     assert (int(row["weight"]), int(row["episodes"])) == (0, 2)
     assert sum(int(row[f"ores_{name}"]) for name in ("unmarked", "marked", "extracted", "refined")) == 2 * 8
     assert "iterations collected an episode that refines" in script("marl_exploration", tmp_path / "u0.0", cwd=tmp_path)
+    # the replay repeats the run's generations; no update of so short a run turns non-finite, so TorchRL's gives the same
+    replayed = script("marl_log_ratio", tmp_path / "u0.0" / "seed0", "--generations", 2, cwd=tmp_path).splitlines()
+    assert [line.split()[:2] for line in replayed[2:]] == [["1", "150"], ["2", "300"]]
+    assert all(line.endswith(" -") and "(0.5, 0.5)" in line for line in replayed[2:])
+    torchrl = script("marl_log_ratio", tmp_path / "u0.0" / "seed0", "--generations", 2, "--torchrl", cwd=tmp_path)
+    assert torchrl.splitlines()[2:] == replayed[2:]
     refused = subprocess.run([sys.executable, str(ANALYSIS / "marl_exploration.py"), str(tmp_path / "u0.01")],
                              cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
     assert refused.returncode != 0 and "utility_coef > 0" in refused.stderr
