@@ -365,8 +365,9 @@ class _MARLLearner:
             self._ppo_passes(experiment, group)
         finally:
             loss.max_log_ratio = math.inf
-        warnings.warn(f"{self.ALGORITHM}: generation {self.generation + 1}, {group}'s update left non-finite "
-                      f"parameters; redone with PPO's log-ratio capped at {MAX_LOG_RATIO:g}", RuntimeWarning)
+        weights = self.config.weights[self.experiments.index(experiment)]
+        warnings.warn(f"{self.ALGORITHM}: generation {self.generation + 1}, weights {weights}, {group}'s update left "
+                      f"non-finite parameters; redone with PPO's log-ratio capped at {MAX_LOG_RATIO:g}", RuntimeWarning)
         return True
 
     @staticmethod

@@ -64,7 +64,9 @@ def replay(run: Path, generations: int, from_checkpoint: bool, torchrl: bool) ->
                 ended = ""
             except FloatingPointError:
                 ended = "  NaN parameters: the run ends here"
-        redone = [str(w.message).split(", ")[1].split("'s")[0] for w in caught if w.category is RuntimeWarning]
+        # "ippo: generation 15, weights (1.0, 0.0), excavator's update left non-finite parameters; redone ..."
+        redone = [str(w.message).split("weights ")[1].split("'s update")[0] for w in caught
+                  if w.category is RuntimeWarning]
         (weight, group), value = max(largest.items(), key=lambda item: item[1])
         where = f"{config.weights[weight]} {group}"
         print(f"{learner.generation + bool(ended):>10} {learner.frames:>9} {value:>17.1f}  {where:<24} "

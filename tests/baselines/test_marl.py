@@ -200,7 +200,8 @@ def test_an_update_that_turns_nonfinite_is_redone_with_the_ratio_capped_and_a_fi
         assert nonfinite_networks(experiment) == []
         assert experiment.losses["rover"].max_log_ratio == float("inf")
         assert [str(w.message) for w in caught if w.category is RuntimeWarning] == (
-            ["ippo: generation 1, rover's update left non-finite parameters; redone with PPO's log-ratio capped at 20"]
+            ["ippo: generation 1, weights (0.5, 0.5), rover's update left non-finite parameters; redone with PPO's "
+             "log-ratio capped at 20"]
             if redone else [])
         if not redone:  # left alone: the same networks, optimizer states and generator as TorchRL's update gives
             after = _update_state(experiment, "rover")
