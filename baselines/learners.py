@@ -120,19 +120,19 @@ LEARNERS: dict[str, LearnerSpec] = {
         IPPOLearner, MARLConfig, _defaults(MARLConfig, entropy_coef=0.0),
         "ippo-curriculum without the entropy bonus on the upper rung: the networks it starts from already explore, "
         "and the bonus flattens a weight's policies once its episodes stop refining; without it nothing bounds a "
-        "policy's mean before tanh, and a run can end in NaN (docs/findings.md) (spec 4.5)",
+        "policy's mean before tanh, whose updates can then overflow (they are redone with PPO's ratio capped; "
+        "docs/findings.md) (spec 4.5)",
         starts_from=FROM_IPPO_ON_C1),
     "ippo-curriculum-entropy1e-4": LearnerSpec(
         IPPOLearner, MARLConfig, _defaults(MARLConfig, entropy_coef=1e-4),
         "ippo-curriculum with a tenth of the entropy bonus on the upper rung: between the curriculum, whose bonus "
-        "flattens weights once they stop refining, and the no-bonus row; it too can end in NaN, later "
-        "(docs/findings.md) (spec 4.5)",
+        "flattens weights once they stop refining, and the no-bonus row (spec 4.5)",
         starts_from=FROM_IPPO_ON_C1),
     "ippo-ladder-entropy1e-4": LearnerSpec(
         IPPOLearner, MARLConfig, _defaults(MARLConfig, entropy_coef=1e-4),
         "IPPO climbing the ladder a rung at a time, c1 -> c2 -> c3 -> c4: on each rung started from the rung "
         "below (ippo's run on c1, this row's above it), frames counted with every earlier rung's; the entropy "
-        "bonus of ippo-curriculum-entropy1e-4, and as there a run can end in NaN (docs/findings.md) (spec 4.5)",
+        "bonus of ippo-curriculum-entropy1e-4 (spec 4.5)",
         starts_from=_climbing("ippo-ladder-entropy1e-4")),
     "mappo": LearnerSpec(MAPPOLearner, MARLConfig, _defaults(MARLConfig),
                          "MAPPO from BenchMARL (the marl extra): as ippo, each class's critic on the global state "

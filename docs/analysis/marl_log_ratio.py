@@ -5,8 +5,8 @@ updates were redone with the log-ratio capped (``baselines.marl.MAX_LOG_RATIO``)
     python docs/analysis/marl_log_ratio.py runs/wm_c1/c3-wholemap/ippo-ladder-entropy1e-4/seed2 --generations 16
     python docs/analysis/marl_log_ratio.py RUN --generations 16 --torchrl    # TorchRL's update as it is, no redo
 
-A replay starts from the run's start (a curriculum run's ``init_from`` run must be on disk), or with
-``--from-checkpoint`` from its last checkpoint, and repeats the run's generations bit for bit. A policy whose mean
+A replay starts from the run's start (a curriculum run's ``init_from`` run must be on disk) and repeats the run's
+generations bit for bit. A policy whose mean
 before ``tanh`` saturates float32's ``tanh`` stores actions far in the Gaussian's tail, and their log-ratio can reach
 the hundreds; past about 88 float32's ``exp`` overflows and TorchRL's update leaves NaN parameters. With ``--torchrl``
 the replay ends there, at the ``FloatingPointError`` the run met before the learner redid such updates.
@@ -22,22 +22,17 @@ import torch
 
 from baselines import marl
 from baselines.learners import config_class
-from moiim.run.directory import CHECKPOINT, read_config
-from moiim.run.storage import load_checkpoint
+from moiim.run.directory import read_config
 
 LEARNERS = {learner.ALGORITHM: learner for learner in (marl.IPPOLearner, marl.MAPPOLearner)}
 
 
-def replay(run: Path, generations: int, from_checkpoint: bool, torchrl: bool) -> None:
+def replay(run: Path, generations: int, torchrl: bool) -> None:
     algorithm, values = read_config(run)
     if algorithm not in LEARNERS:
         raise SystemExit(f"{run}: a run of {algorithm}; expected one of {', '.join(LEARNERS)}")
     config = config_class(algorithm).from_dict(values)
-    learner = LEARNERS[algorithm](config.replace(init_from="") if from_checkpoint else config)
-    if from_checkpoint:
-        state = load_checkpoint(run / CHECKPOINT)
-        learner.load_state_dict(state["learner"])
-        learner.generation, learner.frames = state["generation"], state["frames"]
+    learner = LEARNERS[algorithm](config)
     plain, _ = marl._ratio_capped_loss()
     largest: dict[tuple[int, str], float] = {}
     log_weight = plain._log_weight
@@ -79,11 +74,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run", type=Path, help="a run directory of ippo or mappo")
     parser.add_argument("--generations", type=int, default=10, help="generations to replay (default 10)")
-    parser.add_argument("--from-checkpoint", action="store_true", help="from the run's last checkpoint, not its start")
     parser.add_argument("--torchrl", action="store_true", help="TorchRL's update as it is: no update is redone")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    replay(args.run, args.generations, args.from_checkpoint, args.torchrl)
+    replay(args.run, args.generations, args.torchrl)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ ore got at least that far, and per class the policy's mean ``|loc|`` and mean ``
 ``TanhNormal``: ``loc`` 0 and ``scale`` about 0.87 is its widest, near the uniform law on ``[-1, 1]``), its largest
 ``|loc|`` and its actions' lowest stored log-probability (past ``|loc|`` of about 9 float32's ``tanh`` rounds to 1, the
 log-probability of an action stored at the bound is taken far from where it was drawn, and the next update can
-overflow PPO's ratio: the run ends in NaN).
+overflow PPO's ratio: the learner then redoes it with the ratio capped, ``baselines.marl.MAX_LOG_RATIO``).
 """
 
 from __future__ import annotations

@@ -171,13 +171,13 @@ def test_the_ppo_loss_is_torchrls_bit_for_bit_and_capped_only_when_asked():
     def finite(objective, gradients):
         return bool(torch.isfinite(objective) and all(torch.isfinite(g).all() for g in gradients))
 
-    for batch in (_group_batch(learner, "rover"), _group_batch(learner, "rover", stored_log_prob=-1e4)):
+    ordinary, tail = _group_batch(learner, "rover"), _group_batch(learner, "rover", stored_log_prob=-1e4)
+    for batch in (ordinary, tail):
         (a, a_gradients), (b, b_gradients) = (objective_and_gradients(loss, batch) for loss in (ours, theirs))
         assert a.equal(b) or not (torch.isfinite(a) or torch.isfinite(b))
         assert all(torch.equal(x, y) or not finite(a, a_gradients) for x, y in zip(a_gradients, b_gradients))
-    assert finite(*objective_and_gradients(ours, _group_batch(learner, "rover")))
+    assert finite(*objective_and_gradients(ours, ordinary))
     # an action stored at log-probability -1e4: one update moves the ratio past float32, unless capped
-    tail = _group_batch(learner, "rover", stored_log_prob=-1e4)
     assert not finite(*objective_and_gradients(theirs, tail))
     ours.max_log_ratio = MAX_LOG_RATIO
     assert finite(*objective_and_gradients(ours, tail))
