@@ -131,10 +131,18 @@ def test_the_marl_scripts_read_how_far_a_runs_episodes_get(tmp_path):
 
 
 def test_action_noise_odds_fall_along_the_chain_of_stages(tmp_path):
-    out = script("action_noise_odds", "--preset", "c1", "--episodes", "512", "--laws", "uniform", "normal:2", cwd=tmp_path)
+    laws = ["uniform", "normal:2", "actor:0.5", "actor-he:0.5", "tanh64:0.5", "actor:0"]
+    out = script("action_noise_odds", "--preset", "c1", "--episodes", "512", "--laws", *laws, cwd=tmp_path)
     rows = [line.split() for line in out.splitlines()[1:]]
-    assert [row[1] for row in rows] == ["uniform", "normal:2"]
-    for row in rows:  # an ore is extracted only once marked, refined only once extracted
-        marked, extracted, refined, iron, calcite = map(float, row[2:])
+    assert [row[1] for row in rows] == laws
+    for row in rows[:-1]:  # an ore is extracted only once marked, refined only once extracted
+        marked, extracted, refined, iron, calcite = map(float, row[2:7])
         assert 1 >= marked >= extracted >= refined > 0  # on c1 (coupling 1) random actions refine now and then
         assert max(iron, calcite) <= refined <= iron + calcite
+        assert row[7:] == ["1", "of", "1"]  # the one batch of 512 episodes refines
+    # a fresh network's deterministic team barely moves (its means are about 0.08), so it marks nothing on this layout
+    assert rows[-1][2:] == ["0.0000"] * 5 + ["0", "of", "1"]
+    for bad in ("normal:0", "actor:-1", "sign:2", "gamma:1"):
+        refused = subprocess.run([sys.executable, str(ANALYSIS / "action_noise_odds.py"), "--laws", "uniform", bad],
+                                 cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
+        assert refused.returncode != 0 and f"--laws {bad!r} is unknown" in refused.stderr
