@@ -35,7 +35,7 @@ figures: $(STAMP)
 	$(PY) -m leaderboard build --readme README.md
 
 # Every run behind the stored results, then their scores, figures and page: about 37 CPU-hours for the evolutionary
-# rows and 54 more for the deep MARL rows (README, "The leaderboard"), halved by the default two workers. Add RAY=auto
+# rows and 57 more for the deep MARL rows (README, "The leaderboard"), halved by the default two workers. Add RAY=auto
 # for a Ray cluster.
 WORKERS ?= 2
 SWEEP = $(PY) -m leaderboard sweep --workers $(WORKERS) $(if $(RAY),--ray $(RAY))
@@ -60,8 +60,7 @@ paper: $(STAMP)
 	$(SWEEP) --presets c1-wholemap --learners ippo --seeds 0 1 2 3 4 --frames 1.5e6 --root runs/wm10
 	$(SWEEP) --presets c2-wholemap --learners ippo-curriculum --seeds 0 1 2 3 4 --frames 1e7 --root runs/wm10
 	$(SWEEP) --presets c3-wholemap --learners ippo-curriculum ippo-curriculum-entropy0 ippo-curriculum-entropy1e-4 --seeds 0 1 --frames 1e7 --root runs/wm10
-	$(SWEEP) --presets c2-wholemap --learners ippo-curriculum-entropy1e-4 --seeds 2 4 --frames 1e7 --root runs/wm10
-	$(SWEEP) --presets c4-wholemap --learners ippo-curriculum-entropy1e-4 --seeds 0 1 2 3 4 --frames 1e7 --root runs/wm10
+	$(SWEEP) --presets c2-wholemap c4-wholemap --learners ippo-curriculum-entropy1e-4 --seeds 0 1 2 3 4 --frames 1e7 --root runs/wm10
 	$(SWEEP) --presets c3 c4 --learners moiim-tuned --seeds 0 1 2 3 4 --frames 3e6 --root runs/long3
 	$(PY) -m leaderboard score runs/sweep
 	$(PY) -m leaderboard score runs/long --label 7M
