@@ -1,8 +1,9 @@
 """IPPO's training speed on the batched engine, against the PettingZoo path and against the engine's own rollouts.
 
-    python benchmarks/marl.py [--preset c3] [--iterations 4] [--n-envs 128]
+    python benchmarks/marl.py [--preset c3] [--iterations 4] [--n-envs 128] [--device cpu]
 
-Three rates and a bound, measured in one run on one torch thread, each after a warm-up iteration:
+Three rates and a bound, measured in one run on one torch thread, each after a warm-up iteration, on ``--device``
+(any torch device; the reference env of the PettingZoo path steps on the CPU whatever it is):
 
 * IPPO on ``mining_env.torchrl_env.MiningTorchRLEnv`` (``baselines.marl.IPPOLearner`` with one weight vector,
   ``n_envs`` episodes per iteration): frames per second with collection and BenchMARL's PPO updates, as a run
@@ -84,11 +85,20 @@ class PettingZooPath(PettingZooClass):
         return make_config(self.config["preset"]).max_steps
 
 
+def synchronize(device: torch.device) -> None:
+    """Wait for ``device``'s queued work, so that a timer read after it counts it."""
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
 def ippo_rate(learner: IPPOLearner, iterations: int) -> float:
     learner.step()  # warm-up: the first collection builds the buffers
+    device = torch.device(learner.config.device)
+    synchronize(device)
     started, frames = time.perf_counter(), learner.frames
     for _ in range(iterations):
         learner.step()
+    synchronize(device)
     return (learner.frames - frames) / (time.perf_counter() - started)
 
 
@@ -111,17 +121,19 @@ def pettingzoo_rate(config: MARLConfig, envs: int, iterations: int) -> float:
     return iterations * envs * make_config(config.env_preset).max_steps / (time.perf_counter() - started)
 
 
-def engine_rate(preset: str, n_envs: int, rollouts: int) -> float:
+def engine_rate(preset: str, n_envs: int, rollouts: int, device: torch.device) -> float:
     config = make_config(preset)
     layout = layout_for_seed(config)
-    engine = BatchedMiningEngine(config, layout, batch_size=n_envs)
+    engine = BatchedMiningEngine(config, layout, batch_size=n_envs, device=device)
     vectors = random_vectors(len(CLASS_NAMES), torch.Generator().manual_seed(0))
     slots = np.tile(np.asarray(layout.agent_classes), n_envs)  # every agent plays its class's actor
-    stack = GroupedPolicyStack(vectors[slots])
+    stack = GroupedPolicyStack(vectors[slots].to(device))
     rollout(engine, stack.act_teams)
+    synchronize(device)
     started = time.perf_counter()
     for _ in range(rollouts):
         rollout(engine, stack.act_teams)
+    synchronize(device)
     return rollouts * n_envs * config.max_steps / (time.perf_counter() - started)
 
 
@@ -131,6 +143,7 @@ def ppo_arithmetic_rate(config: MARLConfig, iterations: int) -> float:
     env = config.env_config()
     layout = layout_for_seed(env)
     frames = config.n_envs * env.max_steps
+    device = torch.device(config.device)
     generator = torch.Generator().manual_seed(0)
     groups = []
     for c in sorted(set(layout.agent_classes)):
@@ -139,14 +152,15 @@ def ppo_arithmetic_rate(config: MARLConfig, iterations: int) -> float:
                     activation_class=nn.ReLU)
         critic = MLP(in_features=OBS_DIM, out_features=1, num_cells=list(config.critic_hidden),
                      activation_class=nn.ReLU)
+        actor, critic = actor.to(device), critic.to(device)
         parameters = [*actor.parameters(), *critic.parameters()]
-        data = [torch.randn(rows, n, generator=generator) for n in (OBS_DIM, ACT_DIM, 1, 1, 1)]
+        data = [torch.randn(rows, n, generator=generator).to(device) for n in (OBS_DIM, ACT_DIM, 1, 1, 1)]
         groups.append((actor, critic, parameters, torch.optim.Adam(parameters), data))
 
     def update() -> None:
         for actor, critic, parameters, optimizer, (obs, action, old_log_prob, advantage, value_target) in groups:
             for _ in range(config.ppo_epochs):
-                for rows in torch.randperm(len(obs), generator=generator).chunk(config.minibatches):
+                for rows in torch.randperm(len(obs), generator=generator).to(device).chunk(config.minibatches):
                     mean, log_std = actor(obs[rows]).chunk(2, dim=-1)
                     log_prob = torch.distributions.Normal(mean, log_std.exp()).log_prob(action[rows]).sum(-1,
                                                                                                      keepdim=True)
@@ -160,9 +174,11 @@ def ppo_arithmetic_rate(config: MARLConfig, iterations: int) -> float:
                     optimizer.step()
 
     update()  # warm-up
+    synchronize(device)
     started = time.perf_counter()
     for _ in range(iterations):
         update()
+    synchronize(device)
     return iterations * frames / (time.perf_counter() - started)
 
 
@@ -172,14 +188,15 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=4)
     parser.add_argument("--n-envs", type=int, default=MARLConfig().n_envs)
     parser.add_argument("--pz-envs", type=int, default=4, help="reference envs in the PettingZoo path's SerialEnv")
+    parser.add_argument("--device", default="cpu", help="the torch device of every part but the reference env")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    config = MARLConfig(env_preset=args.preset, n_envs=args.n_envs, weights=((0.5, 0.5),))
+    config = MARLConfig(env_preset=args.preset, n_envs=args.n_envs, weights=((0.5, 0.5),), device=args.device)
     batched = ippo_rate(IPPOLearner(config), args.iterations)
     through_pettingzoo = pettingzoo_rate(config, args.pz_envs, max(1, args.iterations // 2))
-    engine = engine_rate(args.preset, args.n_envs, 10)
+    engine = engine_rate(args.preset, args.n_envs, 10, torch.device(args.device))
     arithmetic = ppo_arithmetic_rate(config, args.iterations)
-    print(f"{args.preset}, one torch thread, IPPO with {args.n_envs} episodes an iteration, "
+    print(f"{args.preset}, {args.device}, one torch thread, IPPO with {args.n_envs} episodes an iteration, "
           f"{config.ppo_epochs} epochs of {config.minibatches} minibatches")
     print(f"IPPO on the batched engine (MiningTorchRLEnv):         {batched:>9,.0f} frames/s")
     print(f"IPPO through PettingZooWrapper ({args.pz_envs} reference envs):     {through_pettingzoo:>9,.0f} frames/s")
