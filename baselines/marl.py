@@ -452,3 +452,15 @@ class MAPPOLearner(_MARLLearner):
         from benchmarl.algorithms import MappoConfig
 
         return MappoConfig
+
+
+def learner_of_run(run_dir, **changes) -> _MARLLearner:
+    """The IPPO or MAPPO learner of the run in ``run_dir``, built from its ``config.json`` with ``changes`` (the
+    analysis scripts replay and inspect runs through it)."""
+    from moiim.run.directory import read_config
+
+    algorithm, values = read_config(run_dir)
+    learners = {learner.ALGORITHM: learner for learner in (IPPOLearner, MAPPOLearner)}
+    if algorithm not in learners:
+        raise ValueError(f"{run_dir}: a run of {algorithm}; expected one of {', '.join(learners)}")
+    return learners[algorithm](MARLConfig.from_dict(values).replace(**changes))

@@ -6,9 +6,8 @@ updates were redone with the log-ratio capped (``baselines.marl.MAX_LOG_RATIO``)
     python docs/analysis/marl_log_ratio.py RUN --generations 16 --torchrl    # TorchRL's update as it is, no redo
 
 A replay starts from the run's start (a curriculum run's ``init_from`` run must be on disk) and repeats the run's
-generations bit for bit. A policy whose mean
-before ``tanh`` saturates float32's ``tanh`` stores actions far in the Gaussian's tail, and their log-ratio can reach
-the hundreds; past about 88 float32's ``exp`` overflows and TorchRL's update leaves NaN parameters. With ``--torchrl``
+generations bit for bit. A policy whose mean before ``tanh`` saturates float32's ``tanh`` stores actions far in the
+Gaussian's tail, and their log-ratio can reach the hundreds; past about 88 float32's ``exp`` overflows and TorchRL's update leaves NaN parameters. With ``--torchrl``
 the replay ends there, at the ``FloatingPointError`` the run met before the learner redid such updates.
 """
 
@@ -21,18 +20,13 @@ from pathlib import Path
 import torch
 
 from baselines import marl
-from baselines.learners import config_class
-from moiim.run.directory import read_config
-
-LEARNERS = {learner.ALGORITHM: learner for learner in (marl.IPPOLearner, marl.MAPPOLearner)}
 
 
 def replay(run: Path, generations: int, torchrl: bool) -> None:
-    algorithm, values = read_config(run)
-    if algorithm not in LEARNERS:
-        raise SystemExit(f"{run}: a run of {algorithm}; expected one of {', '.join(LEARNERS)}")
-    config = config_class(algorithm).from_dict(values)
-    learner = LEARNERS[algorithm](config)
+    try:
+        learner = marl.learner_of_run(run)
+    except ValueError as error:
+        raise SystemExit(str(error))
     plain, _ = marl._ratio_capped_loss()
     largest: dict[tuple[int, str], float] = {}
     log_weight = plain._log_weight
@@ -63,7 +57,7 @@ def replay(run: Path, generations: int, torchrl: bool) -> None:
         redone = [str(w.message).split("weights ")[1].split("'s update")[0] for w in caught
                   if w.category is RuntimeWarning]
         (weight, group), value = max(largest.items(), key=lambda item: item[1])
-        where = f"{config.weights[weight]} {group}"
+        where = f"{learner.config.weights[weight]} {group}"
         print(f"{learner.generation + bool(ended):>10} {learner.frames:>9} {value:>17.1f}  {where:<24} "
               f"{', '.join(redone) or '-'}{ended}")
         if ended:

@@ -24,23 +24,19 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from baselines.learners import config_class
-from baselines.marl import IPPOLearner, MAPPOLearner
+from baselines.marl import learner_of_run
 from mining_env.config import STAGE_NAMES
 from mining_env.torchrl_env import state_stages
-from moiim.run.directory import CHECKPOINT, read_config
+from moiim.run.directory import CHECKPOINT
 from moiim.run.storage import load_checkpoint
-
-LEARNERS = {learner.ALGORITHM: learner for learner in (IPPOLearner, MAPPOLearner)}
 
 
 def weight_rows(run: Path) -> list[dict]:
     """One row per weight of the run in ``run``: one iteration's episodes from its last checkpoint."""
-    algorithm, values = read_config(run)
-    if algorithm not in LEARNERS:
-        raise SystemExit(f"{run}: a run of {algorithm}; expected one of {', '.join(LEARNERS)}")
-    # the checkpoint holds every network: a curriculum run's start (init_from) need not be on disk
-    learner = LEARNERS[algorithm](config_class(algorithm).from_dict(values).replace(init_from=""))
+    try:  # the checkpoint holds every network: a curriculum run's start (init_from) need not be on disk
+        learner = learner_of_run(run, init_from="")
+    except ValueError as error:
+        raise SystemExit(str(error))
     learner.load_state_dict(load_checkpoint(run / CHECKPOINT)["learner"])
     rows = []
     for i, experiment in enumerate(learner.experiments):

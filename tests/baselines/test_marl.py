@@ -18,8 +18,8 @@ import torch
 pytest.importorskip("benchmarl", reason="the marl extra (pip install -e '.[marl]')")
 
 from baselines.learners import LEARNERS  # noqa: E402
-from baselines.marl import (MAX_LOG_RATIO, _load_update_state, _update_state, actor_vectors,  # noqa: E402
-                            nonfinite_networks)
+from baselines.marl import (MAX_LOG_RATIO, MAPPOLearner, _load_update_state, _update_state,  # noqa: E402
+                            actor_vectors, learner_of_run, nonfinite_networks)
 from leaderboard.validate import validate_run  # noqa: E402
 from moiim.policy import PolicyStack  # noqa: E402
 from moiim.run.directory import METRIC_COLUMNS, config_json  # noqa: E402
@@ -120,6 +120,16 @@ def test_the_ladder_as_a_curriculum_starts_from_the_lower_rungs_networks_and_fra
         assert all(torch.equal(a[group], b[group]) for group in a)  # every class's policy, from 2 agents to 5 or 6
     with pytest.raises(ValueError, match="holds a run of ippo with weights"):
         LEARNERS["ippo"].learner(config.replace(weights=((1.0, 0.0),)))
+
+
+def test_learner_of_run_builds_the_runs_learner_from_its_config(tmp_path):
+    config = tiny("mappo", total_frames=GENERATION, init_from="elsewhere")
+    write_json_atomic(tmp_path / "config.json", config_json("mappo", config))
+    learner = learner_of_run(tmp_path, init_from="")
+    assert type(learner) is MAPPOLearner and learner.config == config.replace(init_from="")
+    write_json_atomic(tmp_path / "config.json", {**config_json("mappo", config), "algorithm": "nsga2"})
+    with pytest.raises(ValueError, match="a run of nsga2; expected one of ippo, mappo"):
+        learner_of_run(tmp_path)
 
 
 def test_normalize_advantage_changes_the_update_and_only_the_update():
